@@ -19,7 +19,7 @@ import numpy as np
 
 from zgtool.diagnose.select import DETECTION_DELTA_BIC, Diagnoser
 from zgtool.io.flightlog import FlightLog
-from zgtool.sim.defaults import resolve_gains
+from zgtool.tuning.defaults import resolve_gains
 from zgtool.sim.simulator import SimConfig, simulate_mission
 from zgtool.vehicle import load_vehicle
 

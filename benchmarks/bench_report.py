@@ -31,8 +31,8 @@ def make_log(hours: float = 1.0, fs: float = 1000.0, seed: int = 1):
 
 
 def main() -> None:
-    from zgtool.analysis.assess import assess_log
-    from zgtool.analysis.microgravity import score_flight
+    from zgtool.report.assess import assess_log
+    from zgtool.report.microgravity import score_flight
     from zgtool.io.flightlog import ACC
 
     log = make_log()
@@ -62,7 +62,7 @@ def _time_csv(log) -> None:
     import tempfile
     from pathlib import Path
 
-    from zgtool.analysis.assess import load_flight
+    from zgtool.report.assess import load_flight
     from zgtool.io import write_log
 
     with tempfile.TemporaryDirectory() as d:

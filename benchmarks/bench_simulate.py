@@ -7,7 +7,7 @@ import argparse
 import os
 import time
 
-from zgtool.sim.defaults import resolve_gains
+from zgtool.tuning.defaults import resolve_gains
 from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo
 from zgtool.sim.run import fly
 from zgtool.sim.simulator import SimConfig, simulate_mission

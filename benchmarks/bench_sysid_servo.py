@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from zgtool.sysid.servo import ServoData, identify_servo, load_servo_data
-from zgtool.sysid.servo_model import (HAVE_NUMBA, _backlash_loop, _backlash_scan, _lag_loop, _lag_scan,
+from zgtool.models.servo import (HAVE_NUMBA, _backlash_loop, _backlash_scan, _lag_loop, _lag_scan,
                                       simulate_servo)
 from timing import wall_times_s  # noqa: E402  (benchmarks/timing.py)
 

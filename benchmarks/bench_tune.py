@@ -7,7 +7,7 @@ from __future__ import annotations
 import statistics
 import time
 
-from zgtool.sim.model import build_model
+from zgtool.dynamics.model import build_model
 from zgtool.tuning import tune, tune_gains
 from zgtool.vehicle import load_vehicle
 

@@ -42,7 +42,7 @@ def reference():
 
 def flight(effects: dict, seed: int) -> FlightLog:
     """One simulated mission of the reference vehicle with ``effects`` switched on (cached)."""
-    from zgtool.sim.defaults import resolve_gains
+    from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig, simulate_mission
 
     key = (json.dumps(effects, sort_keys=True), seed)
@@ -228,7 +228,7 @@ def test_trajectory_gap_shrinks_for_drag():
 
 def low_hover(effects: dict, seed: int = 1):
     """The reference vehicle with its hold parked 0.6 m over the ground (skids; hubs 0.3 m higher)."""
-    from zgtool.sim.defaults import resolve_gains
+    from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig, simulate_mission
 
     base = reference()

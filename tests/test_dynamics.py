@@ -11,7 +11,7 @@ from zgtool.constants import G0
 from zgtool.dynamics.integrators import INTEGRATORS, ORDER
 from zgtool.dynamics.plant import N_STATE, derivative, specific_force
 from zgtool.dynamics.quaternion import from_euler, normalize, rotation_matrix, to_euler
-from zgtool.sim.model import build_model
+from zgtool.dynamics.model import build_model
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from zgtool.analysis.microgravity import (best_level_for_duration, filter_enbw_hz, find_windows, forward_max,
+from zgtool.report.microgravity import (best_level_for_duration, filter_enbw_hz, find_windows, forward_max,
                                           longest_window, noise_floor_from_density, score_flight)
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
@@ -264,7 +264,7 @@ def test_to_dict_has_spec_keys_and_is_json(rng):
 # --------------------------------------------------------------------------- spectra
 
 def test_third_octave_band_rms_of_sines_and_noise(rng):
-    from zgtool.analysis.spectra import band_rms, iss_vibratory_limit_g, third_octave_bands
+    from zgtool.report.spectra import band_rms, iss_vibratory_limit_g, third_octave_bands
 
     fs, n = 1000.0, 8000
     t = np.arange(n) / fs

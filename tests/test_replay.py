@@ -62,7 +62,7 @@ def test_missing_drag_shows_in_the_fast_phases(clean, dragged):
 
 def test_fault_detector_over_the_log():
     from zgtool.sim.actuators import FaultSpec
-    from zgtool.sim.defaults import resolve_gains
+    from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig, simulate_mission
 
     veh = reference()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from zgtool.analysis.assess import assess_log, load_flight
-from zgtool.analysis.microgravity import score_flight
+from zgtool.report.assess import assess_log, load_flight
+from zgtool.report.microgravity import score_flight
 from zgtool.cli.main import app
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError

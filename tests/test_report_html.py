@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zgtool.analysis.assess import assess_log
+from zgtool.report.assess import assess_log
 from zgtool.constants import G0
 from zgtool.io import FlightLog
 from zgtool.io.flightlog import ACC

@@ -10,8 +10,8 @@ import pytest
 from zgtool.dynamics.integrators import rk4_step
 from zgtool.dynamics.plant import air_density, derivative
 from zgtool.sim.actuators import FaultSpec, parse_fault
-from zgtool.sim.defaults import resolve_gains
-from zgtool.sim.model import build_model
+from zgtool.tuning.defaults import resolve_gains
+from zgtool.dynamics.model import build_model
 from zgtool.sim.run import fly
 from zgtool.sim.simulator import SimConfig, initial_state
 
@@ -91,7 +91,7 @@ def test_reference_imu_noise_sets_the_floor(mission, vehicle, gains):
 def test_score_matches_report(mission, vehicle, tmp_path):
     # `zgtool report` on the written CSV gives the simulator's own numbers (same definition).
     from zgtool.io import read_log
-    from zgtool.analysis.assess import assess_log
+    from zgtool.report.assess import assess_log
     from zgtool.sim.run import write_run
 
     paths = write_run(mission, vehicle, tmp_path)

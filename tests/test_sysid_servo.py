@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from zgtool.cli.main import app
 from zgtool.errors import ZgtoolError
 from zgtool.sysid.servo import ServoData, ServoIdentifier, identify_servo, load_servo_data
-from zgtool.sysid.servo_model import (backlash, empirical_frequency_response, frequency_response,
+from zgtool.models.servo import (backlash, empirical_frequency_response, frequency_response,
                                       simulate_servo)
 
 NEUTRAL = 1500.0

@@ -12,7 +12,7 @@ from zgtool.cli.main import app
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
 from zgtool.sysid import stand_io, thrust
-from zgtool.sysid import thrust_models as tm
+from zgtool.models import thrust_models as tm
 from zgtool.vehicle.load import reference_vehicle_path
 
 REFERENCE = reference_vehicle_path().parent        # the reference bench data shipped in the package

@@ -73,7 +73,7 @@ def report_command(
 
 
 def _print_flight(a) -> None:
-    from zgtool.analysis.microgravity import claim_level
+    from zgtool.report.microgravity import claim_level
 
     s = a.score
     table = Table(title=f"Microgravity: {a.source}")

@@ -50,7 +50,7 @@ def simulate_command(
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
     mission figure. --monte-carlo N flies N dispersed missions on all cores."""
     from zgtool.sim.actuators import parse_fault
-    from zgtool.sim.defaults import resolve_gains
+    from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig
 
     veh = load_vehicle_opt(vehicle)

@@ -4,7 +4,7 @@ Units: rate loops map rate error (rad/s) to body torque (N m): kp in N m s/rad, 
 kd in N m s^2/rad. Angle loops map angle error (rad) to a rate setpoint (rad/s): kp in 1/s, ki in
 1/s^2, kd dimensionless. The vertical-acceleration loop maps specific-force error (m/s^2) to a
 collective thrust correction per unit mass (m/s^2): kp dimensionless, ki in 1/s, kd in s.
-Position loops (hold and re-centering) are fixed in ``zgtool.sim.controller``.
+Position loops (hold and re-centering) are fixed in ``zgtool.flight.controller``.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ by switching the effect on in the plant parameters, never by a second copy of th
 - rotor_speed_droop: thrust ~ (1 - c E)^2 with E the energy drawn (Leishman eq. 2.7): grows
   through the flight, independent of speed.
 - servo_lag, servo_deadband, actuator_delay: the servo positions the commands produce
-  (``zgtool.sysid.servo_model.simulate_servo``). With read-back positions in the log they show
+  (``zgtool.models.servo.simulate_servo``). With read-back positions in the log they show
   in the servo channel (the forces use the measured positions); without, through the forces.
   Lag and delay are told apart by how the error grows with the command's rate of change
   (a lag's error ~ tau * du/dt, phase growing with frequency, magnitude falling) against a
@@ -37,7 +37,7 @@ import numpy as np
 
 from zgtool.diagnose.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
-from zgtool.sim.model import build_model
+from zgtool.dynamics.model import build_model
 
 
 @dataclass(frozen=True)

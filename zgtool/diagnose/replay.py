@@ -31,8 +31,8 @@ from zgtool.dynamics.plant import PlantParams, forces_moments
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
-from zgtool.sim.model import build_model
-from zgtool.sysid.servo_model import simulate_servo
+from zgtool.dynamics.model import build_model
+from zgtool.models.servo import simulate_servo
 
 #: Modes the model cannot replay: motors cut (thrust scale unknown to the model).
 EXCLUDED_MODES = ("terminate",)
@@ -279,7 +279,7 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
     error at the window ends, with their times."""
     from zgtool.dynamics.integrators import rk4_step
     from zgtool.dynamics.plant import derivative
-    from zgtool.sysid.servo_model import backlash
+    from zgtool.models.servo import backlash
 
     tau, width, delay = servo_defaults(vehicle)
     t = data.full_t_s

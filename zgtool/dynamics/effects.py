@@ -11,7 +11,8 @@ Formulas and sources:
   V_d = v_h with width v_h/2 (shape after Johnson, "Model for vortex ring state influence on
   rotorcraft flight dynamics", NASA TP-2005-213477, fig. 5).
 - ground_effect: Cheeseman & Bennett (ARC R&M 3021, 1955): T_IGE/T_OGE = 1 / (1 - k (R/4z)^2).
-- body_drag: the drag coefficients scaled by one factor.
+- body_drag: the axial drag coefficient and the lateral drag area, each scaled by its own factor
+  (SPEC 5: either may be wrong alone).
 - rotor_speed_droop: the governor cannot hold speed as the battery sags; speed falls linearly with
   the energy drawn, Omega/Omega_0 = 1 - c E; thrust and torque scale with (Omega/Omega_0)^2
   (blade-element theory, T ~ rho A (Omega R)^2 C_T; Leishman eq. 2.7).
@@ -33,7 +34,10 @@ EFFECT_PARAMETERS: dict[str, dict[str, tuple[float, str, str]]] = {
         "vortex_ring_loss": (0.0, "1", "fraction of thrust lost at the vortex-ring peak (descent at v_h)"),
     },
     "ground_effect": {"strength": (1.0, "1", "k in 1/(1 - k (R/4z)^2); 1 is Cheeseman-Bennett")},
-    "body_drag": {"drag_coefficient_factor": (1.0, "1", "true drag coefficients over the vehicle file's")},
+    "body_drag": {
+        "drag_coefficient_factor": (1.0, "1", "true axial drag coefficient C_d over the vehicle file's"),
+        "lateral_drag_factor": (1.0, "1", "true lateral drag area over the vehicle file's"),
+    },
     "rotor_speed_droop": {"fraction_per_kj": (0.0, "1/kJ", "relative rotor-speed loss per kJ drawn")},
     "servo_lag": {"time_constant_s": (0.075, "s", "true servo time constant")},
     "servo_deadband": {"deadband_us": (5.0, "us", "true servo backlash width")},
@@ -54,6 +58,7 @@ class EffectParams:
     vortex_ring_loss: float = 0.0
     ground_effect_strength: float = 0.0
     drag_factor: float = 1.0
+    lateral_drag_factor: float = 1.0
     droop_per_j: float = 0.0
     servo_time_constant_s: float | None = None
     servo_deadband_us: float | None = None
@@ -83,6 +88,7 @@ def effect_params(effects: Mapping[str, Mapping[str, float]]) -> EffectParams:
         kw["ground_effect_strength"] = effect_value(effects, "ground_effect", "strength")
     if "body_drag" in effects:
         kw["drag_factor"] = effect_value(effects, "body_drag", "drag_coefficient_factor")
+        kw["lateral_drag_factor"] = effect_value(effects, "body_drag", "lateral_drag_factor")
     if "rotor_speed_droop" in effects:
         kw["droop_per_j"] = effect_value(effects, "rotor_speed_droop", "fraction_per_kj") / 1000.0
     if "servo_lag" in effects:
@@ -94,7 +100,7 @@ def effect_params(effects: Mapping[str, Mapping[str, float]]) -> EffectParams:
     if "accel_bias" in effects:
         kw["accel_bias_mps2"] = tuple(effect_value(effects, "accel_bias", f"bias_{a}_mps2") for a in "xyz")
     out = EffectParams(**kw)
-    if out.drag_factor < 0 or out.droop_per_j < 0 or out.actuator_delay_s < 0:
+    if out.drag_factor < 0 or out.lateral_drag_factor < 0 or out.droop_per_j < 0 or out.actuator_delay_s < 0:
         raise ZgtoolError("[effects]: drag factor, droop and delay must be >= 0")
     if out.servo_time_constant_s is not None and out.servo_time_constant_s <= 0:
         raise ZgtoolError("[effects.servo_lag] time_constant_s: must be > 0")

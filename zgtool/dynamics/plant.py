@@ -25,17 +25,17 @@ the simulator's inner loop inside compiled code (measured: benchmarks/bench_simu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import numpy as np
 from numba import njit
 
-from zgtool.constants import G0, ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K, R_AIR_J_KG_K
+from zgtool.atmosphere import isa_density, isa_density_k
+from zgtool.constants import G0
 
 N_STATE = 18
 N_INPUT = 16
-_ISA_EXP = G0 / (R_AIR_J_KG_K * ISA_LAPSE_K_PER_M)
 
 #: Rotor hub positions (x, y) in units of (arm_x, arm_y), PX4 quad-X order (SPEC section 1).
 ROTOR_SIGNS = ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0))
@@ -81,34 +81,53 @@ class PlantParams:
     ground_k_n_per_m: float = 0.0
     ground_c_n_s_per_m: float = 0.0
 
+    #: Axial C_d is scaled by ``drag_factor``; the lateral drag area by ``lateral_drag_factor``
+    #: (SPEC 5 body_drag: either may be wrong alone).
+    lateral_drag_factor: float = 1.0
+
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(parameter vector, thrust table, torque table) in the kernels' layout (_P_* indices)."""
-        pv = np.array([self.mass_kg, self.ixx, self.iyy, self.izz, self.arm_x_m, self.arm_y_m,
-                       self.drag_area_z_m2, self.lateral_cda_m2, self.drag_factor, *self.spin,
-                       self.stand_density, self.rotor_radius_m, self.table_lo_us, self.table_step_us,
-                       self.rotor_speed_radps, 1.0 if self.fixed_pitch else 0.0, self.kt_n_per_radps2,
-                       self.kq_nm_per_radps2, self.inflow_slope_n_per_mps, self.vortex_ring_loss,
-                       self.hover_induced_mps, self.ground_effect_strength, self.droop_per_j,
-                       self.ground_k_n_per_m, self.ground_c_n_s_per_m], dtype=np.float64)
+        """(parameter vector, thrust table, torque table) in the kernels' layout (``_LAYOUT``)."""
+        values = []
+        for name in _LAYOUT:
+            v = getattr(self, name)
+            values.extend(v if name == "spin" else [float(v)])
+        pv = np.array(values, dtype=np.float64)
         return pv, np.asarray(self.thrust_table, dtype=np.float64), np.asarray(self.torque_table, dtype=np.float64)
 
 
-(_P_MASS, _P_IXX, _P_IYY, _P_IZZ, _P_AX, _P_AY, _P_SZ, _P_CDA_LAT, _P_DRAGF, _P_SPIN, _P_RHO_STAND,
- _P_RADIUS, _P_LO, _P_STEP, _P_OMEGA, _P_FIXED, _P_KT, _P_KQ, _P_INFLOW, _P_VRS, _P_VH, _P_GROUND,
- _P_DROOP, _P_GK, _P_GC) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27)
+def _kernel_layout() -> dict[str, int]:
+    """Index of every scalar field in the packed parameter vector, in field order (the curve
+    tables travel as their own arrays; ``spin`` takes four slots). One field list, so the
+    dataclass and the kernels' indices cannot drift apart."""
+    out, i = {}, 0
+    for f in fields(PlantParams):
+        if f.name in ("thrust_table", "torque_table"):
+            continue
+        out[f.name] = i
+        i += 4 if f.name == "spin" else 1
+    return out
 
 
-@njit(cache=True)
-def air_density_k(altitude_m):
-    temp = ISA_T0_K - ISA_LAPSE_K_PER_M * altitude_m
-    return ISA_P0_PA * (temp / ISA_T0_K) ** _ISA_EXP / (R_AIR_J_KG_K * temp)
+_LAYOUT = _kernel_layout()
+_P_MASS, _P_IXX, _P_IYY, _P_IZZ = (_LAYOUT[k] for k in ("mass_kg", "ixx", "iyy", "izz"))
+_P_AX, _P_AY, _P_SZ, _P_CDA_LAT = (_LAYOUT[k] for k in ("arm_x_m", "arm_y_m", "drag_area_z_m2", "lateral_cda_m2"))
+_P_DRAGF, _P_DRAGF_LAT, _P_SPIN = (_LAYOUT[k] for k in ("drag_factor", "lateral_drag_factor", "spin"))
+_P_RHO_STAND, _P_RADIUS, _P_LO, _P_STEP = (_LAYOUT[k] for k in ("stand_density", "rotor_radius_m", "table_lo_us",
+                                                                  "table_step_us"))
+_P_OMEGA, _P_FIXED, _P_KT, _P_KQ = (_LAYOUT[k] for k in ("rotor_speed_radps", "fixed_pitch", "kt_n_per_radps2",
+                                                          "kq_nm_per_radps2"))
+_P_INFLOW, _P_VRS, _P_VH, _P_GROUND = (_LAYOUT[k] for k in ("inflow_slope_n_per_mps", "vortex_ring_loss",
+                                                             "hover_induced_mps", "ground_effect_strength"))
+_P_DROOP, _P_GK, _P_GC = (_LAYOUT[k] for k in ("droop_per_j", "ground_k_n_per_m", "ground_c_n_s_per_m"))
+
+
+air_density_k = isa_density_k
 
 
 def air_density(altitude_m: float) -> float:
-    """ISA troposphere density (same law as zgtool.atmosphere.isa_density, on floats)."""
-    temp = ISA_T0_K - ISA_LAPSE_K_PER_M * altitude_m
-    return ISA_P0_PA * (temp / ISA_T0_K) ** _ISA_EXP / (R_AIR_J_KG_K * temp)
+    """ISA troposphere density on floats (zgtool.atmosphere.isa_density)."""
+    return isa_density(altitude_m)
 
 
 @njit(cache=True)
@@ -190,8 +209,9 @@ def _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques):
     ua, va, wa = x[3] - wbx, x[4] - wby, x[5] - wbz
     power = _rotor_loads_k(x, u, pv, tt, qt, density, -wa, altitude, thrusts, torques)
     half_rho = 0.5 * density * pv[_P_DRAGF]
-    fx = -half_rho * pv[_P_CDA_LAT] * ua * abs(ua)
-    fy = -half_rho * pv[_P_CDA_LAT] * va * abs(va)
+    half_rho_lat = 0.5 * density * pv[_P_DRAGF_LAT]
+    fx = -half_rho_lat * pv[_P_CDA_LAT] * ua * abs(ua)
+    fy = -half_rho_lat * pv[_P_CDA_LAT] * va * abs(va)
     fz = -half_rho * pv[_P_SZ] * u[12] * wa * abs(wa) - (thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3])
     mx = my = mz = 0.0
     for i in range(4):

@@ -1,10 +1,7 @@
-"""PX4 ULog reading and writing (SPEC section 4.2): ``read_ulog(path)``, ``write_ulog(log, path)``.
+"""PX4 ULog: the reader and the writer over one format module (``zgtool.io.ulog_format``)."""
 
-The reader (pyulog based) lives in ``zgtool.io.ulog_read``, the writer (``struct``/numpy, atomic)
-in ``zgtool.io.ulog_write``; this module is the stable import path.
-"""
-
-from zgtool.io.ulog_read import NAV_STATES, nav_state_name, read_ulog
-from zgtool.io.ulog_write import ACC_BC, GYRO_BC, NAV_STATE, write_ulog
+from zgtool.io.ulog_format import ACC_BC, GYRO_BC, NAV_STATE, NAV_STATES, nav_state_name
+from zgtool.io.ulog_read import read_ulog
+from zgtool.io.ulog_write import write_ulog
 
 __all__ = ["read_ulog", "write_ulog", "nav_state_name", "NAV_STATES", "ACC_BC", "GYRO_BC", "NAV_STATE"]

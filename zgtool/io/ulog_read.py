@@ -31,8 +31,8 @@ import numpy as np
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, POS, QUAT, ROTOR_RPM, SERVO_CMD,
                                  SERVO_POS, STANDARD_CHANNELS, VEL, FlightLog)
-from zgtool.io.ulog_write import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE,
-                                  INFO_ORIGIN, MODE_TOPIC, NAV_STATE, ROTOR_TOPIC, SERVO_TOPIC)
+from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
+                                    MODE_TOPIC, NAV_STATE, ROTOR_TOPIC, SERVO_TOPIC, nav_state_name)
 
 
 def _arr(name: str, n: int) -> tuple[str, ...]:
@@ -59,34 +59,6 @@ MAPS = (
     ("rotor_rpm", ROTOR_TOPIC, _arr("rpm", 4), ROTOR_RPM, "state", None),
 )
 TOPICS = sorted({t for t, _ in ACC_SOURCES + GYRO_SOURCES} | {m[1] for m in MAPS} | {MODE_TOPIC, EXTRA_TOPIC})
-
-#: PX4 vehicle_status.nav_state (msg/vehicle_status.msg; values 6-9 and 16 were re-used as
-#: release 1.13 dropped the old failsafe states) -> (PX4 name, zgtool mode or None).
-#: zgtool modes: pilot in control -> manual; loiter -> hold; failsafe returns and descents ->
-#: abort; flight termination -> terminate. Autonomous missions, take-off, landing and offboard
-#: have no zgtool counterpart (the phase of a zgtool mission is only known from zgtool_mode).
-NAV_STATES = {0: ("MANUAL", "manual"), 1: ("ALTCTL", "manual"), 2: ("POSCTL", "manual"),
-              3: ("AUTO_MISSION", None), 4: ("AUTO_LOITER", "hold"), 5: ("AUTO_RTL", "abort"),
-              7: ("AUTO_RTGS", "abort"), 8: ("AUTO_LANDENGFAIL", "abort"), 9: ("AUTO_LANDGPSFAIL", "abort"),
-              10: ("ACRO", "manual"), 12: ("DESCEND", "abort"), 13: ("TERMINATION", "terminate"),
-              14: ("OFFBOARD", None), 15: ("STAB", "manual"), 16: ("RATTITUDE", "manual"),
-              17: ("AUTO_TAKEOFF", None), 18: ("AUTO_LAND", None), 19: ("AUTO_FOLLOW_TARGET", None),
-              20: ("AUTO_PRECLAND", None), 21: ("ORBIT", None), 22: ("AUTO_VTOL_TAKEOFF", None)}
-RELEASE_1_13 = 0x010D0000   # ver_sw_release is 0xMMmmppTT (major, minor, patch, type)
-
-
-def nav_state_name(value: int, release: int | None = None) -> tuple[str, str | None]:
-    """PX4 name and zgtool mode of a nav_state; 6 means RCRECOVER before 1.13, POSITION_SLOW after."""
-    if value == 6:
-        if release and release < RELEASE_1_13:
-            return "AUTO_RCRECOVER", "abort"
-        if release:
-            return "POSITION_SLOW", "manual"
-        return "AUTO_RCRECOVER|POSITION_SLOW", None
-    if 23 <= value <= 30:
-        return f"EXTERNAL{value - 22}", None
-    return NAV_STATES.get(value, (f"UNKNOWN_{value}", None))
-
 
 def read_ulog(path) -> FlightLog:
     """Read a PX4 ULog into a FlightLog (SPEC 4.1 channel names); refuse it without an accelerometer."""

@@ -27,20 +27,12 @@ import numpy as np
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import atomic_path
+from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
+                                    LOG_LEVEL_INFO, MAGIC, MODE_TOPIC, NAV_STATE, ROTOR_TOPIC, SERVO_TOPIC,
+                                    VERSION)
 from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, POS, QUAT, ROTOR_RPM, SERVO_CMD,
                                  SERVO_POS, VEL, FlightLog)
 
-MAGIC = b"ULog\x01\x12\x35"
-VERSION = 1
-ACC_BC = ("acc_bc_x_mps2", "acc_bc_y_mps2", "acc_bc_z_mps2")      # PX4 vehicle_acceleration
-GYRO_BC = ("gyro_bc_x_radps", "gyro_bc_y_radps", "gyro_bc_z_radps")  # PX4 vehicle_angular_velocity
-NAV_STATE = "nav_state"
-#: Info keys zgtool writes so that its own files read back unchanged.
-INFO_ORIGIN = "zgtool_t_origin_us"      # absolute timestamp (us) of t_s = 0
-INFO_CHANNELS = "zgtool_channels"       # comma-separated channels actually written
-INFO_MODE_TABLE = "zgtool_mode_table"   # comma-separated mode names, index = zgtool_mode.mode
-MODE_TOPIC, SERVO_TOPIC, ROTOR_TOPIC, EXTRA_TOPIC = "zgtool_mode", "zgtool_servo", "zgtool_rotor", "zgtool_extra"
-LOG_LEVEL_INFO = ord("6")               # ULog 'L' levels are ASCII '0'..'7' (syslog)
 
 _NUMPY = {"uint64_t": "<u8", "uint32_t": "<u4", "int32_t": "<i4", "uint8_t": "u1", "bool": "u1",
           "float": "<f4", "double": "<f8"}

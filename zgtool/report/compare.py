@@ -8,7 +8,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from zgtool.analysis.assess import FlightAssessment
+from zgtool.report.assess import FlightAssessment
 
 
 def _get(path: Sequence[str]) -> Callable[[dict], float | None]:

@@ -8,9 +8,9 @@ import base64
 import html
 from pathlib import Path
 
-from zgtool import __version__
-from zgtool.analysis.assess import FlightAssessment
-from zgtool.analysis.microgravity import claim_level
+from zgtool.version import __version__
+from zgtool.report.assess import FlightAssessment
+from zgtool.report.microgravity import claim_level
 from zgtool.io.atomic import write_text
 from zgtool.report import plots
 from zgtool.report.compare import LABELS

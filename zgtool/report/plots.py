@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from zgtool.analysis.assess import FlightAssessment  # noqa: E402
-from zgtool.analysis.spectra import spectrogram_g2_hz  # noqa: E402
+from zgtool.report.assess import FlightAssessment  # noqa: E402
+from zgtool.report.spectra import spectrogram_g2_hz  # noqa: E402
 from zgtool.constants import G0  # noqa: E402
 
 _DPI = 110

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from zgtool.analysis.assess import FlightAssessment, assess_log, load_flight
-from zgtool.analysis.microgravity import DEFAULT_LOWPASS_HZ
+from zgtool.report.assess import FlightAssessment, assess_log, load_flight
+from zgtool.report.microgravity import DEFAULT_LOWPASS_HZ
 from zgtool.errors import ZgtoolError
 from zgtool.report.compare import Comparison
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zgtool.analysis.microgravity import MicrogravityScore
+from zgtool.report.microgravity import MicrogravityScore
 from zgtool.control.gains import GainSet
 from zgtool.io import write_log
 from zgtool.io.atomic import write_json
@@ -61,7 +61,7 @@ class MissionResult:
 
 def score_simulated(log, vehicle, true: bool = False) -> MicrogravityScore:
     """Score a simulated flight exactly as `zgtool report` scores the same log."""
-    from zgtool.analysis.assess import assess_log
+    from zgtool.report.assess import assess_log
 
     if not true:
         return assess_log(log, vehicle).score
@@ -82,7 +82,7 @@ def fly(vehicle, gains: GainSet, config: SimConfig, seed: int = 0, progress=None
 def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | None = None) -> dict[str, Path]:
     """The run folder: flight.csv (SPEC 4.1), flight.ulg, summary.json, mission.png and the
     microgravity report.html (what `zgtool report flight.csv --html` writes)."""
-    from zgtool.analysis.assess import assess_log
+    from zgtool.report.assess import assess_log
     from zgtool.report.html import write_html
     from zgtool.report.result import ReportResult
     from zgtool.sim.plot import mission_figure

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from zgtool.dynamics.quaternion import normalize, rotation_matrix
-from zgtool.sim.actuators import SERVO_READBACK_SIGMA_US
-from zgtool.sim.flight_computer import Measurements
+from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US
+from zgtool.flight.flight_computer import Measurements
 
 POSITION_SIGMA_M = 0.02
 VELOCITY_SIGMA_MPS = 0.02

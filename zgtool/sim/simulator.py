@@ -15,8 +15,8 @@ from zgtool.dynamics.quaternion import normalize
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
 from zgtool.sim.actuators import FaultSpec, ServoChain
-from zgtool.sim.flight_computer import FlightComputer
-from zgtool.sim.model import build_model
+from zgtool.flight.flight_computer import FlightComputer
+from zgtool.dynamics.model import build_model
 from zgtool.sim.sensors import GustModel, SensorModel
 
 TRUE_ACC = ("true_acc_x_mps2", "true_acc_y_mps2", "true_acc_z_mps2")

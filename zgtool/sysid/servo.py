@@ -35,7 +35,7 @@ import pandas as pd
 from scipy import optimize, stats
 
 from zgtool.errors import ZgtoolError, input_error
-from zgtool.sysid.servo_model import (FrequencyEstimate, empirical_frequency_response,
+from zgtool.models.servo import (FrequencyEstimate, empirical_frequency_response,
                                       fit_frequency_response, simulate_servo, uniform_segments)
 
 PHYSICAL = ("gain", "time_constant_s", "deadband_us", "offset_us", "delay_s", "drift_us_per_s")

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 
 from zgtool.errors import ZgtoolError  # noqa: E402
 from zgtool.io.atomic import write_with  # noqa: E402
-from zgtool.sysid.servo_model import frequency_response  # noqa: E402
+from zgtool.models.servo import frequency_response  # noqa: E402
 
 COHERENCE_MIN = 0.6  # bins below this are drawn faint: the estimate there is mostly noise
 

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from zgtool.errors import ZgtoolError
-from zgtool.sysid import thrust_models as tm
+from zgtool.models import thrust_models as tm
 
 FOLDS = 5
 MAX_POLY_DEGREE = 9

@@ -2,7 +2,7 @@
 
 The loop gain from a commanded body torque (N m) to the torque the plant makes goes through the
 flight computer's mixer (`zgtool.control.mixer.mix`), its static thrust inversion
-(`zgtool.sim.actuators.ThrustInverter.position`) and the plant's rotor loads
+(`zgtool.flight.inversion.ThrustInverter.position`) and the plant's rotor loads
 (`zgtool.dynamics.plant.forces_moments`). All three are evaluated here as they are and
 differentiated by central finite differences about the servo positions of the operating point:
 hover (each rotor at `thrust_curve.curve.command_us(weight / 4)`) or the microgravity coast
@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 from zgtool.constants import G0
 from zgtool.dynamics.plant import air_density, forces_moments
-from zgtool.sim.actuators import ThrustInverter
-from zgtool.sim.flight_computer import rotor_positions
-from zgtool.sim.model import build_model
+from zgtool.flight.inversion import ThrustInverter
+from zgtool.flight.flight_computer import rotor_positions
+from zgtool.dynamics.model import build_model
 
 #: Finite-difference steps: torque (N m) and specific force (m/s^2). The plant's thrust table is
 #: linear between grid points 0.5 us apart; steps of this size move the servos by a few us, so
@@ -48,7 +48,7 @@ class OperatingPoint:
 
 
 def _servo_positions(inverter, model, vehicle, ratio, torque, per_rotor_n, mode="hold"):
-    """Flight computer path (zgtool.sim.flight_computer.rotor_positions) in ``mode``: torque (N m)
+    """Flight computer path (zgtool.flight.flight_computer.rotor_positions) in ``mode``: torque (N m)
     and collective per rotor (N) -> servo positions (us)."""
     return rotor_positions(vehicle, model, inverter, per_rotor_n, torque, ratio, mode)[0]
 

@@ -5,7 +5,7 @@ Per attitude axis the rate loop is
     L_rate(s) = C_pid(s) * k * A(s) * 1/(I s) * exp(-1.5 T s)
 with k the actuator-chain gain from `zgtool.tuning.linearize` (torque made per torque commanded),
 A(s) = F_comp(s) / (tau_plant s + 1) the servo lag behind the flight computer's lag compensator
-F_comp(s) = 1 + tau_fc s / (s / w_f + 1) (`zgtool.sim.actuators.ServoCompensator`, w_f =
+F_comp(s) = 1 + tau_fc s / (s / w_f + 1) (`zgtool.flight.inversion.ServoCompensator`, w_f =
 2 pi DERIVATIVE_HZ), and exp(-1.5 T s) the zero-order hold (T/2: Franklin, Powell & Workman,
 Digital Control of Dynamic Systems, 3rd ed., sec. 6.2) plus one sample of computation delay at
 the controller period T = 1 / imu.rate_hz. The PID's derivative is low-passed at w_d:

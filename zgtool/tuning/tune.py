@@ -33,7 +33,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from zgtool.control.gains import AxisGains, GainSet, Pid
 from zgtool.errors import ZgtoolError
-from zgtool.sim.actuators import ServoCompensator
+from zgtool.flight.inversion import ServoCompensator
 from zgtool.tuning import loops
 from zgtool.tuning.linearize import OperatingPoint, operating_points
 

@@ -18,8 +18,8 @@ from zgtool.constants import G0
 from zgtool.dynamics.integrators import rk4_step
 from zgtool.dynamics.plant import air_density, derivative
 from zgtool.dynamics.quaternion import normalize, to_euler
-from zgtool.sim.actuators import ServoCompensator, ThrustInverter
-from zgtool.sim.model import build_model
+from zgtool.flight.inversion import ServoCompensator, ThrustInverter
+from zgtool.dynamics.model import build_model
 from zgtool.tuning.linearize import _servo_positions
 
 
@@ -39,8 +39,8 @@ class StepComparison:
 
 
 def _controller(gains, dt, model, inverter, vehicle):
-    from zgtool.sim.controller import AttitudeController
-    from zgtool.sim.flight_computer import torque_limits
+    from zgtool.flight.controller import AttitudeController
+    from zgtool.flight.flight_computer import torque_limits
 
     return AttitudeController(gains, dt, torque_limits(vehicle, model, inverter))
 

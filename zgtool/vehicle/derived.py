@@ -4,24 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 
-from zgtool.atmosphere import isa_density
+from zgtool.atmosphere import density_ratio, isa_density
 from zgtool.constants import G0
 from zgtool.vehicle.params import Vehicle
 
 
-def density_ratio(vehicle: Vehicle, altitude_m: float) -> float:
-    """Thrust scale at an altitude: ISA density there over the stand's air density.
-
-    Static rotor thrust at constant speed and pitch scales with density (blade-element theory,
-    T = C_T rho A (Omega R)^2; e.g. Leishman, Principles of Helicopter Aerodynamics, 2nd ed., eq. 2.7).
-    The ground under the launch point is taken at sea level.
-    """
-    return float(isa_density(altitude_m)) / vehicle.thrust_curve.stand_air_density_kg_m3
-
-
 def derived_figures(vehicle: Vehicle) -> dict:
     curve = vehicle.thrust_curve.curve
-    ratio = density_ratio(vehicle, vehicle.mission.launch_altitude_m)
+    ratio = density_ratio(vehicle.thrust_curve.stand_air_density_kg_m3, vehicle.mission.launch_altitude_m)
     hover_per_rotor = vehicle.weight_n / 4.0
     lo, hi = curve.invertible_range_us
     t_max = float(curve.thrust_n(hi)) * ratio
@@ -48,10 +38,19 @@ def vehicle_to_dict(vehicle: Vehicle) -> dict:
     for f in dataclasses.fields(vehicle):
         value = getattr(vehicle, f.name)
         if dataclasses.is_dataclass(value):
-            out[f.name] = {k: (str(v) if v is not None and not isinstance(v, int | float | tuple | bool) else
-                               (list(v) if isinstance(v, tuple) else v))
-                           for k, v in dataclasses.asdict(value).items() if v is not None}
+            out[f.name] = _section_to_dict(value)
         elif f.name == "effects":
             out["effects"] = {k: dict(v) for k, v in value.items()}
     out["source"] = vehicle.source
+    return out
+
+
+def _section_to_dict(section) -> dict:
+    """The TOML keys of one section (not what was resolved from them, such as the fitted curve)."""
+    out = {}
+    for f in dataclasses.fields(section):
+        v = getattr(section, f.name)
+        if v is None or f.metadata.get("resolved"):
+            continue
+        out[f.name] = list(v) if isinstance(v, tuple) else (v if isinstance(v, int | float | bool) else str(v))
     return out

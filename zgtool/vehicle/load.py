@@ -9,13 +9,17 @@ from importlib import resources
 from pathlib import Path
 
 from zgtool.errors import ZgtoolError
-from zgtool.vehicle.params import (Airframe, Geofence, Imu, Mission, Rotor, Servo, ThrustCurveSpec,
-                                   Vehicle)
+from zgtool.models.thrust_curve import ThrustCurveFit
+from zgtool.sysid.thrust import fit_stand_file_cached
+from zgtool.vehicle.params import (Airframe, Geofence, Imu, Mission, PayloadAccelerometer, Rotor, Servo,
+                                   ThrustCurveSpec, Vehicle)
 
 _SECTIONS = {
     "airframe": Airframe, "rotor": Rotor, "servo": Servo, "thrust_curve": ThrustCurveSpec,
     "imu": Imu, "mission": Mission, "geofence": Geofence,
 }
+#: Sections a vehicle file may leave out (SPEC 3).
+_OPTIONAL_SECTIONS = {"payload_accelerometer": PayloadAccelerometer}
 
 #: Effect names of SPEC section 5 that a vehicle file may switch on.
 KNOWN_EFFECTS = ("rotor_inflow", "ground_effect", "body_drag", "rotor_speed_droop", "servo_lag",
@@ -48,22 +52,39 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
 
 
 def vehicle_from_mapping(doc: dict, base_dir: Path, source: str) -> Vehicle:
-    unknown = sorted(set(doc) - set(_SECTIONS) - {"effects"})
+    unknown = sorted(set(doc) - set(_SECTIONS) - set(_OPTIONAL_SECTIONS) - {"effects"})
     if unknown:
-        raise ZgtoolError(f"unknown section [{unknown[0]}]; known: {', '.join(_SECTIONS)}, effects")
+        known = ", ".join([*_SECTIONS, *_OPTIONAL_SECTIONS, "effects"])
+        raise ZgtoolError(f"unknown section [{unknown[0]}]; known: {known}")
     sections = {}
     for name, cls in _SECTIONS.items():
         if name not in doc:
             raise ZgtoolError(f"missing section [{name}]")
         sections[name] = _build_section(name, cls, doc[name], base_dir)
+    sections["thrust_curve"] = resolve_thrust_curve(sections["thrust_curve"])
+    for name, cls in _OPTIONAL_SECTIONS.items():
+        if name in doc:
+            sections[name] = _build_section(name, cls, doc[name], base_dir)
     effects = _effects(doc.get("effects", {}))
     return Vehicle(**sections, effects=effects, source=source)
+
+
+def resolve_thrust_curve(spec: ThrustCurveSpec) -> ThrustCurveSpec:
+    """The spec with its fitted curve: read from ``fit_json``, or the stand CSV fitted (once per
+    file content, zgtool.sysid.thrust.fit_stand_file_cached)."""
+    if spec.curve is not None:
+        return spec
+    if spec.fit_json is not None:
+        curve = ThrustCurveFit.from_json(spec.fit_json)
+    else:
+        curve = fit_stand_file_cached(spec.stand_csv)
+    return dataclasses.replace(spec, curve=curve)
 
 
 def _build_section(section: str, cls, table, base_dir: Path):
     if not isinstance(table, dict):
         raise ZgtoolError(f"[{section}] must be a table")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("resolved")}
     hints = typing.get_type_hints(cls)
     unknown = sorted(set(table) - set(fields))
     if unknown:

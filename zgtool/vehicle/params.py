@@ -7,14 +7,14 @@ the key. ``load.py`` turns a TOML file into these; nothing else reads TOML.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from zgtool.constants import FAA_CEILING_M
+from zgtool.constants import FAA_CEILING_M, G0
 from zgtool.errors import ZgtoolError
+from zgtool.models.thrust_curve import ThrustCurveFit
 
 
 def _check(section: str, name: str, ok: bool, why: str) -> None:
@@ -116,25 +116,19 @@ class Servo:
 
 @dataclass(frozen=True, eq=False)
 class ThrustCurveSpec:
-    """Where the static thrust curve comes from: stand points, or a fit written by sysid."""
+    """Where the static thrust curve comes from (stand points, or a fit written by sysid) and the
+    fitted curve itself, resolved once when the vehicle is loaded (``zgtool.vehicle.load``)."""
 
     stand_air_density_kg_m3: float
     stand_csv: Path | None = None
     fit_json: Path | None = None
+    #: The fitted static curve (zgtool.models.thrust_curve.ThrustCurveFit); not a TOML key.
+    curve: ThrustCurveFit | None = field(default=None, repr=False, metadata={"resolved": True})
 
     def __post_init__(self):
         _positive("thrust_curve", stand_air_density_kg_m3=self.stand_air_density_kg_m3)
         _check("thrust_curve", "stand_csv", (self.stand_csv is None) != (self.fit_json is None),
                "give exactly one of stand_csv and fit_json")
-
-    @cached_property
-    def curve(self):
-        """The fitted static curve (zgtool.sysid.thrust.ThrustCurveFit); fitted once, on demand."""
-        from zgtool.sysid import thrust
-
-        if self.fit_json is not None:
-            return thrust.ThrustCurveFit.from_json(self.fit_json)
-        return thrust.fit_stand_file(self.stand_csv)
 
 
 @dataclass(frozen=True)
@@ -156,6 +150,24 @@ class Imu:
     @property
     def gyro_noise_sigma_radps(self) -> float:
         return self.gyro_noise_density_radps_rthz * np.sqrt(self.rate_hz / 2.0)
+
+
+@dataclass(frozen=True)
+class PayloadAccelerometer:
+    """The payload-grade accelerometer a microgravity experiment flies with (SPEC 3), beside the
+    flight controller's IMU; the report scores it when a log carries it."""
+
+    accel_noise_density_mps2_rthz: float
+    rate_hz: float
+
+    def __post_init__(self):
+        _non_negative("payload_accelerometer", accel_noise_density_mps2_rthz=self.accel_noise_density_mps2_rthz)
+        _positive("payload_accelerometer", rate_hz=self.rate_hz)
+
+    @property
+    def accel_noise_sigma_mps2(self) -> float:
+        """Per-sample white-noise sigma at its rate: density * sqrt(rate/2) (Nyquist band)."""
+        return self.accel_noise_density_mps2_rthz * np.sqrt(self.rate_hz / 2.0)
 
 
 @dataclass(frozen=True)
@@ -219,6 +231,8 @@ class Vehicle:
     #: Modelled extra effects, SPEC section 5 names -> {parameter: value}; empty for the reference.
     #: (A plain dict so vehicles pickle into Monte Carlo worker processes; treat it as read-only.)
     effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    #: Optional (SPEC 3): vehicles without one fly and report on the IMU alone.
+    payload_accelerometer: PayloadAccelerometer | None = None
     source: str = "<built-in reference vehicle>"
 
     def __post_init__(self):
@@ -227,6 +241,4 @@ class Vehicle:
 
     @property
     def weight_n(self) -> float:
-        from zgtool.constants import G0
-
         return self.airframe.mass_kg * G0

@@ -14,6 +14,8 @@ from zgtool.vehicle.params import Vehicle
 #: Typical figures for 15-30 inch props are 0.05-0.2 s (e.g. Bangura, Lim, Kim & Mahony,
 #: "Aerodynamic power control for multirotor aerial vehicles", ICRA 2017, sec. V).
 FIXED_PITCH_MOTOR_TAU_S = 0.12
+#: Servo position read-back noise (us, 1 sigma): the reference bench sweeps' noise level.
+SERVO_READBACK_SIGMA_US = 0.3
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,7 @@ def build_model(vehicle: Vehicle, fixed_pitch: bool = False, table_points: int =
         mass_kg=mass, ixx=af.inertia_kg_m2[0], iyy=af.inertia_kg_m2[1], izz=af.inertia_kg_m2[2],
         arm_x_m=af.arm_x_m, arm_y_m=af.arm_y_m, drag_area_z_m2=af.planform_area_m2,
         lateral_cda_m2=af.lateral_drag_area_m2, drag_factor=eff.drag_factor,
+        lateral_drag_factor=eff.lateral_drag_factor,
         spin=tuple(float(s) for s in rotor.spin),
         stand_density=vehicle.thrust_curve.stand_air_density_kg_m3, rotor_radius_m=rotor.diameter_m / 2.0,
         table_lo_us=float(cmd[0]), table_step_us=float(cmd[1] - cmd[0]),

@@ -351,7 +351,7 @@ def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
     ``mode`` (optional, SPEC 4.1 phase names per sample) labels boost and braking. Pass/fail is
     given for ``required_s`` and for the seed's 4 s and 5 s (``requirements_s``).
     """
-    from zgtool.analysis import transients as tr
+    from zgtool.report import transients as tr
 
     if not threshold_g > 0:
         raise ZgtoolError(f"threshold_g: {threshold_g} must be positive")
@@ -414,7 +414,7 @@ def _per_axis(t, filt, threshold_g, required_s, k_req) -> dict:
 
 def _window_details(t, raw, filt, level, threshold_g, win_idx, filtered: bool):
     """In-window statistics and the entry and exit transients of the longest window."""
-    from zgtool.analysis import transients as tr
+    from zgtool.report import transients as tr
 
     if win_idx is None:
         return None, None, None

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from zgtool.control.gains import GainSet, load_gains, loop_shaping_gains
+from zgtool.control.gains import GainSet, load_gains
 
 #: Tuned gains per vehicle, keyed by the vehicle's full repr (its numbers and file paths), so a
 #: different vehicle never gets another's gains (an id() key could be reused after collection).
@@ -22,8 +22,6 @@ def resolve_gains(vehicle, gains_path: Path | None = None) -> GainSet:
 
 
 def _tuned(vehicle) -> GainSet:
-    try:
-        from zgtool.tuning import tune_gains
-    except ImportError:
-        return loop_shaping_gains(vehicle)
+    from zgtool.tuning.tune import tune_gains   # python-control is imported only when tuning
+
     return tune_gains(vehicle)

@@ -10,10 +10,10 @@ from typing import Sequence
 
 import numpy as np
 
-from zgtool.analysis.microgravity import (DEFAULT_LOWPASS_HZ, MicrogravityScore, noise_floor_from_density,
+from zgtool.report.microgravity import (DEFAULT_LOWPASS_HZ, MicrogravityScore, noise_floor_from_density,
                                           score_flight)
-from zgtool.analysis.spectra import BandSpectrum, band_rms
-from zgtool.analysis.transients import window_slice
+from zgtool.report.spectra import BandSpectrum, band_rms
+from zgtool.report.transients import window_slice
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, FlightLog
 

@@ -15,11 +15,11 @@ from zgtool.dynamics.quaternion import to_euler
 from zgtool.safety.fault_detector import ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
-from zgtool.sim.actuators import SERVO_READBACK_SIGMA_US, ServoCompensator, ThrustInverter
-from zgtool.sim.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
+from zgtool.flight.inversion import ServoCompensator, ThrustInverter
+from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
-from zgtool.sim.mission import MissionLogic, MissionPlan
-from zgtool.sim.model import FIXED_PITCH_MOTOR_TAU_S, VehicleModel
+from zgtool.flight.mission import MissionLogic, MissionPlan
+from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, SERVO_READBACK_SIGMA_US, VehicleModel
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
 GROUND_IDLE_FRACTION = 0.6
