@@ -13,15 +13,16 @@ from zgtool.cli.common import console, refuse_overwrite_input, write_json_opt
 def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | None) -> None:
     from zgtool.diagnose.plots import replay_figure
     from zgtool.diagnose.replay import replay_summary
+    from zgtool.figures import save_figure
     from zgtool.io import read_log
-    from zgtool.io.atomic import write_bytes, write_json
+    from zgtool.io.atomic import write_json
 
     out_dir = Path(out_dir)
     refuse_overwrite_input([log_path], [json_path, out_dir / "replay.json", out_dir / "replay.png"])
     report, summary = replay_summary(read_log(log_path), vehicle)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "replay.json", summary)
-    write_bytes(out_dir / "replay.png", replay_figure(report, f"force replay of {log_path} ({vehicle.source})"))
+    save_figure(replay_figure(report, f"force replay of {log_path} ({vehicle.source})"), out_dir / "replay.png")
     write_json_opt(json_path, summary)
     _print(summary, log_path)
     console.print(f"wrote {out_dir}/ (replay.json, replay.png)")

@@ -74,6 +74,7 @@ def report_command(
 
 def _print_flight(a) -> None:
     from zgtool.report.microgravity import claim_level
+    from zgtool.report.transients import peak_label
 
     s = a.score
     table = Table(title=f"Microgravity: {a.source}")
@@ -91,7 +92,7 @@ def _print_flight(a) -> None:
     for phase in ("boost", "braking"):
         p = s.hypergravity.get(phase)
         if p is not None:
-            rows.append((f"{phase} peak", f"{p['peak_g']:.3g} g at {p['t_s']:.3f} s"))
+            rows.append((peak_label(phase, s.hypergravity.get("basis")), f"{p['peak_g']:.3g} g at {p['t_s']:.3f} s"))
     for name, tr in (("entry", s.entry), ("exit", s.exit)):
         if tr is not None and tr["settling_time_s"] is not None:
             rows.append((f"{name} settling time", f"{tr['settling_time_s']:.3f} s"))

@@ -65,9 +65,9 @@ def servo_command(
 
     refuse_overwrite_input([sweep], [json, plot])
     if plot is not None:
-        from zgtool.sysid.servo_plot import check_figure_path
+        from zgtool.figures import figure_format
 
-        check_figure_path(plot)
+        figure_format(plot)   # an unknown suffix is refused before any work
     veh = load_vehicle_opt(vehicle)
     data = load_servo_data(sweep, rotor=rotor, time_col=time_col, command_col=command_col,
                            position_col=position_col, time_unit=time_unit.value,
@@ -79,9 +79,10 @@ def servo_command(
     fit = est.result_
     _render(fit, veh)
     if plot is not None:
-        from zgtool.sysid.servo_plot import plot_servo_fit
+        from zgtool.figures import save_figure
+        from zgtool.sysid.servo_plot import servo_figure
 
-        plot_servo_fit(plot, est)
+        save_figure(servo_figure(est), plot)
         console.print(f"figure: {plot}")
     write_json_opt(json, fit.to_dict())
 

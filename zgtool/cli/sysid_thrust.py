@@ -109,11 +109,14 @@ def thrust_command(
     thrust -> command that linearizes thrust (seed: "linearized through static inversion")."""
     from zgtool.io.atomic import write_text
     from zgtool.sysid.thrust import identify_thrust
-    from zgtool.sysid.thrust_plot import plot_thrust
+    from zgtool.figures import figure_format, save_figure
+    from zgtool.sysid.thrust_plot import thrust_figure
 
     if not no_plot and plot is None:
         plot = json.with_suffix(".png") if json is not None else Path("reports/sysid_thrust") / f"{stand.stem}.png"
     refuse_overwrite_input([stand, vehicle], [json, inverse, fit_out, None if no_plot else plot])
+    if not no_plot:
+        figure_format(plot)   # an unknown suffix is refused before the fit
     veh = load_vehicle_opt(vehicle)
     ident = identify_thrust(stand, folds=folds, vehicle=veh, command_col=command_col, thrust_col=thrust_col,
                             torque_col=torque_col, rpm_col=rpm_col, time_col=time_col,
@@ -126,7 +129,7 @@ def thrust_command(
     if fit_out is not None:
         ident.fit.to_json(fit_out)
     if not no_plot:
-        plot_thrust(ident, plot)
+        save_figure(thrust_figure(ident), plot)
     write_json_opt(json, d)
     for label, path in (("inverse", inverse), ("fit file", fit_out), ("figure", None if no_plot else plot),
                         ("json", json)):

@@ -7,6 +7,7 @@ import html
 from pathlib import Path
 
 from zgtool.diagnose.plots import diagnose_figure
+from zgtool.figures import figure_png
 from zgtool.io.atomic import write_text
 
 _CSS = """body{font-family:system-ui,sans-serif;max-width:60rem;margin:auto;padding:1rem;color:#222}
@@ -79,8 +80,9 @@ def render_html(result, vehicle, logs) -> str:
              "<p class='note'>acc_*: accelerometer minus model specific force (body axes); kin_*: specific force "
              "from the logged velocity minus model. A sensor error moves only acc_*, a real force both.</p>"]
     if s:
-        png = diagnose_figure(s["before"], s["after"], s["t_s"], result.effect)
-        data = base64.b64encode(png).decode("ascii")
+        found = " + ".join(e["effect"] for e in result.effects)
+        fig = diagnose_figure(s["before"], s["after"], s["t_s"], f"with {found}" if found else "no effect found")
+        data = base64.b64encode(figure_png(fig)).decode("ascii")
         parts.append(f"<h2>Residuals before and after</h2><img alt='residuals' src='data:image/png;base64,{data}'>")
     parts.append("</body></html>")
     return "\n".join(parts)

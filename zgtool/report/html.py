@@ -11,6 +11,8 @@ from pathlib import Path
 from zgtool.version import __version__
 from zgtool.report.assess import FlightAssessment
 from zgtool.report.microgravity import claim_level
+from zgtool.report.transients import peak_label
+from zgtool.figures import figure_png
 from zgtool.io.atomic import write_text
 from zgtool.report import plots
 from zgtool.report.compare import LABELS
@@ -63,8 +65,8 @@ def _table(rows, header=None) -> str:
     return "".join(out)
 
 
-def _figure(caption: str, png: bytes) -> str:
-    data = base64.b64encode(png).decode("ascii")
+def _figure(caption: str, fig) -> str:
+    data = base64.b64encode(figure_png(fig)).decode("ascii")
     return (f'<figure><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{_e(caption)}</figcaption></figure>")
 
@@ -99,7 +101,7 @@ def _numbers(a: FlightAssessment) -> str:
     hg = s.hypergravity
     for phase in ("boost", "braking"):
         p = hg.get(phase)
-        rows.append((f"{phase} peak ({hg.get('basis')})", "–" if p is None else f"{p['peak_g']:.3g} g at {p['t_s']:.3f} s"))
+        rows.append((peak_label(phase, hg.get("basis")), "–" if p is None else f"{p['peak_g']:.3g} g at {p['t_s']:.3f} s"))
     for name, tr in (("entry", s.entry), ("exit", s.exit)):
         if tr is not None:
             rows.append((f"{name} transient", f"settling {_num(tr['settling_time_s'], '{:.3f}', 's')}, "
@@ -141,7 +143,7 @@ def _bands(a: FlightAssessment) -> str:
 def _flight_section(a: FlightAssessment, title: str) -> str:
     parts = [f"<h2>{_e(title)}</h2>", _verdicts(a), "<h3>Figures of merit</h3>", _numbers(a),
              "<h3>Inside the longest window</h3>", _inside(a), "<h3>One-third-octave bands</h3>", _bands(a)]
-    parts += [_figure(cap, png) for cap, png in plots.flight_figures(a)]
+    parts += [_figure(cap, fig) for cap, fig in plots.flight_figures(a)]
     return "".join(parts)
 
 

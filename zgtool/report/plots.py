@@ -1,30 +1,26 @@
-"""Figures of the microgravity report, as PNG bytes (matplotlib, Agg backend; no computation
-beyond decimating long traces for drawing)."""
+"""Figures of the microgravity report as matplotlib Figures (no pyplot, no backend chosen; no
+computation beyond decimating long traces for drawing). ``zgtool.figures.figure_png`` turns them
+into the PNGs the HTML report embeds."""
 
 from __future__ import annotations
 
-import io
+import numpy as np
+from matplotlib.figure import Figure
 
-import matplotlib
+from zgtool.constants import G0
+from zgtool.figures import new_figure
+from zgtool.report.assess import FlightAssessment
+from zgtool.report.spectra import spectrogram_g2_hz
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from zgtool.report.assess import FlightAssessment  # noqa: E402
-from zgtool.report.spectra import spectrogram_g2_hz  # noqa: E402
-from zgtool.constants import G0  # noqa: E402
-
-_DPI = 110
 _MAX_POINTS = 4000
 _COLORS = ("tab:blue", "tab:orange", "tab:green")
+#: legend to the right of its axes, clear of the data (constrained layout makes room)
+_OUTSIDE_RIGHT = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8, "borderaxespad": 0.0}
 
 
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+def _axes(width_in: float, height_in: float, rows: int = 1):
+    fig = new_figure(width_in, height_in)
+    return fig, fig.subplots(rows, 1)
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = _MAX_POINTS):
@@ -42,13 +38,13 @@ def _floor_positive(y: np.ndarray, floor: float) -> np.ndarray:
     return np.maximum(y, floor)
 
 
-def level_figure(a: FlightAssessment) -> bytes:
+def level_figure(a: FlightAssessment) -> Figure:
     """Level against time on a log axis: threshold, noise floor, windows shaded."""
     s = a.score
     t, lev = s.signals.t_s, s.signals.level_g
     bottom = max(min(s.threshold_g, s.noise_floor_g or s.threshold_g) / 30.0, 1e-7)
     tb, lo, hi = envelope(t, lev)
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = _axes(8, 3.6)
     ax.fill_between(tb, _floor_positive(lo, bottom), _floor_positive(hi, bottom), color="tab:blue", lw=0.6,
                     alpha=0.8, label="level |f|/g0")
     for w0, w1 in s.windows:
@@ -56,32 +52,32 @@ def level_figure(a: FlightAssessment) -> bytes:
             ax.axvspan(w0, w1, color="tab:green", alpha=0.12, lw=0)
     if s.longest_window is not None:
         ax.axvspan(*s.longest_window, color="tab:green", alpha=0.25, lw=0,
-                   label=f"longest window {s.longest_window_s:.3f} s")
-    ax.axhline(s.threshold_g, color="tab:red", lw=1.2, label=f"threshold {s.threshold_g:.3g} g")
+                   label=f"longest window\n{s.longest_window_s:.3f} s")
+    ax.axhline(s.threshold_g, color="tab:red", lw=1.2, label=f"threshold\n{s.threshold_g:.3g} g")
     if s.noise_floor_g > 0:
-        ax.axhline(s.noise_floor_g, color="0.4", ls="--", lw=1, label=f"noise floor {s.noise_floor_g:.2g} g")
+        ax.axhline(s.noise_floor_g, color="0.4", ls="--", lw=1, label=f"noise floor\n{s.noise_floor_g:.2g} g")
     ax.set_yscale("log")
     ax.set_ylim(bottom, max(2.0, float(lev.max()) * 1.5))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("level (g)")
     filt = f"{s.lowpass_hz:g} Hz low-pass" if s.lowpass_hz else "no low-pass"
     ax.set_title(f"Microgravity level ({filt})")
-    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
+    ax.legend(**_OUTSIDE_RIGHT)
     ax.grid(True, which="both", alpha=0.3)
-    return _png(fig)
+    return fig
 
 
-def axes_figure(a: FlightAssessment) -> bytes:
+def axes_figure(a: FlightAssessment) -> Figure:
     """Per-axis specific force: the whole flight, and the longest window magnified (mg)."""
     s = a.score
     t, f = s.signals.t_s, s.signals.filtered_mps2 / G0
-    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(8, 5.6))
+    fig, (ax0, ax1) = _axes(8, 5.6, rows=2)
     for i, name in enumerate("xyz"):
         tb, lo, hi = envelope(t, f[:, i])
         ax0.fill_between(tb, lo, hi, color=_COLORS[i], lw=0.6, label=name)
     ax0.set_ylabel("specific force (g)")
     ax0.set_title("Per-axis specific force" + (f" ({s.lowpass_hz:g} Hz low-pass)" if s.lowpass_hz else ""))
-    ax0.legend(loc="upper right", fontsize=8, ncol=3)
+    ax0.legend(**_OUTSIDE_RIGHT)
     ax0.grid(True, alpha=0.3)
     if s.longest_window is not None:
         w0, w1 = s.longest_window
@@ -97,15 +93,14 @@ def axes_figure(a: FlightAssessment) -> bytes:
     ax1.set_xlabel("time (s)")
     ax1.set_ylabel("specific force (mg)")
     ax1.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return _png(fig)
+    return fig
 
 
-def spectrogram_figure(a: FlightAssessment) -> bytes:
+def spectrogram_figure(a: FlightAssessment) -> Figure:
     """Spectrogram of the unfiltered specific force (sum over axes), g^2/Hz on a log colour scale."""
     s = a.score
     f, tt, sxx = spectrogram_g2_hz(s.signals.t_s, s.signals.raw_mps2, s.sample_rate_hz)
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = _axes(8, 3.6)
     positive = sxx[sxx > 0]
     vmin = float(np.percentile(positive, 5)) if positive.size else 1e-12
     img = ax.pcolormesh(tt, f, np.log10(np.maximum(sxx, vmin)), shading="auto", cmap="viridis")
@@ -116,12 +111,12 @@ def spectrogram_figure(a: FlightAssessment) -> bytes:
     ax.set_xlabel("time (s)")
     ax.set_ylabel("frequency (Hz)")
     ax.set_title("Spectrogram (unfiltered, x+y+z)")
-    return _png(fig)
+    return fig
 
 
-def bands_figure(a: FlightAssessment) -> bytes:
+def bands_figure(a: FlightAssessment) -> Figure:
     """One-third-octave band RMS in the longest window against the ISS vibratory requirement."""
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = _axes(8, 3.6)
     b = a.bands
     if b is None:
         ax.text(0.5, 0.5, "no window long enough for a band analysis", ha="center", va="center",
@@ -132,23 +127,23 @@ def bands_figure(a: FlightAssessment) -> bytes:
         ax.step(b.centre_hz, b.rss_g, where="mid", color="k", lw=1.8, label="RSS")
         ok = np.isfinite(b.iss_limit_g)
         ax.plot(b.centre_hz[ok], b.iss_limit_g[ok], color="tab:red", ls="--", lw=1.5,
-                label="ISS vibratory requirement (SSP 41000, informational)")
+                label="ISS vibratory\nrequirement\n(SSP 41000,\ninformational)")
         if b.noise_rss_g is not None and np.any(b.noise_rss_g > 0):
             ax.step(b.centre_hz, b.noise_rss_g, where="mid", color="0.4", ls=":", lw=1.2,
-                    label="sensor noise share (RSS)")
+                    label="sensor noise\nshare (RSS)")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(**_OUTSIDE_RIGHT)
     ax.set_xlabel("one-third-octave band centre (Hz)")
     ax.set_ylabel("band RMS (g)")
     ax.set_title("One-third-octave band RMS, longest window (unfiltered)")
     ax.grid(True, which="both", alpha=0.3)
-    return _png(fig)
+    return fig
 
 
-def curve_figure(flights, labels=None) -> bytes:
+def curve_figure(flights, labels=None) -> Figure:
     """Longest window against threshold, one line per flight, with the requirements marked."""
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = _axes(8, 3.6)
     for k, a in enumerate(flights):
         s = a.score
         label = labels[k] if labels else "longest window"
@@ -166,14 +161,14 @@ def curve_figure(flights, labels=None) -> bytes:
     ax.set_xlabel("threshold (g)")
     ax.set_ylabel("longest window (s)")
     ax.set_title("Longest window against threshold")
-    ax.legend(fontsize=8)
+    ax.legend(**_OUTSIDE_RIGHT)
     ax.grid(True, which="both", alpha=0.3)
-    return _png(fig)
+    return fig
 
 
-def aligned_levels_figure(flights, labels) -> bytes:
+def aligned_levels_figure(flights, labels) -> Figure:
     """Several flights' levels, time measured from each one's longest-window start."""
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = _axes(8, 3.6)
     for a, label in zip(flights, labels):
         s = a.score
         t0 = s.longest_window[0] if s.longest_window else s.signals.t_s[0]
@@ -184,13 +179,13 @@ def aligned_levels_figure(flights, labels) -> bytes:
     ax.set_xlabel("time from longest-window start (s)")
     ax.set_ylabel("level (g)")
     ax.set_title("Levels of the compared flights, aligned")
-    ax.legend(fontsize=8)
+    ax.legend(**_OUTSIDE_RIGHT)
     ax.grid(True, which="both", alpha=0.3)
-    return _png(fig)
+    return fig
 
 
-def flight_figures(a: FlightAssessment) -> list[tuple[str, bytes]]:
-    """(caption, PNG) for every figure of one flight's report."""
+def flight_figures(a: FlightAssessment) -> list[tuple[str, Figure]]:
+    """(caption, Figure) for every figure of one flight's report."""
     return [("Level against time", level_figure(a)), ("Per-axis traces", axes_figure(a)),
             ("Spectrogram", spectrogram_figure(a)), ("One-third-octave bands", bands_figure(a)),
             ("Duration against threshold", curve_figure([a]))]

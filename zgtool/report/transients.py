@@ -120,6 +120,15 @@ def hypergravity(t_s: np.ndarray, level_g: np.ndarray, window: tuple[int, int] |
     return out
 
 
+def peak_label(phase: str, basis: str | None) -> str:
+    """Name of a hypergravity peak ('boost' or 'braking' key of the score) by what it is: the
+    boost and braking phases only when the log has mission modes; otherwise (a phone drop, a
+    foreign accelerometer) the stretches before and after the longest window."""
+    if basis == "logged phases":
+        return f"{phase} peak"
+    return f"peak {'before' if phase == 'boost' else 'after'} the longest window"
+
+
 def mode_summary(t_s: np.ndarray, level_g: np.ndarray, mode: np.ndarray | None, threshold_g: float) -> dict | None:
     """Time in each logged phase, and how much of the 'microgravity' phase was under the threshold."""
     if mode is None:

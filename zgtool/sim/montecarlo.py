@@ -168,25 +168,13 @@ def summarize(df: pd.DataFrame, required_s: float) -> dict:
 
 
 def write_monte_carlo(df: pd.DataFrame, summary: dict, vehicle, out_dir: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from zgtool.io.atomic import atomic_path, write_json, write_with
+    from zgtool.figures import save_figure
+    from zgtool.io.atomic import atomic_path, write_json
+    from zgtool.sim.plot import monte_carlo_figure
 
     out_dir = Path(out_dir)
     with atomic_path(out_dir / "monte_carlo.csv") as tmp:
         df.to_csv(tmp, index=False)
     write_json(out_dir / "monte_carlo.json", summary)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.hist(df["longest_window_s"], bins=30, alpha=0.7, label="measured accelerometer")
-    ax.hist(df["longest_window_true_s"], bins=30, alpha=0.7, label="true specific force")
-    ax.axvline(vehicle.mission.required_duration_s, color="tab:red", ls="--", label="requirement")
-    ax.set_xlabel(f"longest window under {vehicle.mission.microgravity_threshold_g:g} g (s)")
-    ax.set_ylabel("missions")
-    ax.set_title(f"{len(df)} missions; inside geofence: {summary['fraction_inside_geofence']:.1%}")
-    ax.legend()
-    fig.tight_layout()
-    write_with(out_dir / "monte_carlo.png", lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
+    save_figure(monte_carlo_figure(df, summary, vehicle.mission.microgravity_threshold_g,
+                                   vehicle.mission.required_duration_s), out_dir / "monte_carlo.png")

@@ -85,6 +85,7 @@ def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | N
     from zgtool.report.assess import assess_log
     from zgtool.report.html import write_html
     from zgtool.report.result import ReportResult
+    from zgtool.figures import save_figure
     from zgtool.sim.plot import mission_figure
 
     out_dir = Path(out_dir)
@@ -96,8 +97,9 @@ def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | N
     write_json(paths["json"], summary)
     if json_path is not None:
         write_json(json_path, summary)
-    mission_figure(result.log, vehicle.mission.microgravity_threshold_g, paths["figure"],
-                   f"zgtool simulate ({vehicle.source}): longest window {result.score.longest_window_s:.2f} s "
-                   f"measured, {result.score_true.longest_window_s:.2f} s true")
+    save_figure(mission_figure(result.log, vehicle.mission.microgravity_threshold_g,
+                               f"zgtool simulate ({vehicle.source}): longest window {result.score.longest_window_s:.2f} s "
+                               f"measured, {result.score_true.longest_window_s:.2f} s true",
+                               fixed_pitch=result.config.fixed_pitch), paths["figure"])
     write_html(ReportResult((assess_log(result.log, vehicle),)), paths["html"])
     return paths

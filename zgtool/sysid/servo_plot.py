@@ -9,33 +9,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from zgtool.errors import ZgtoolError  # noqa: E402
-from zgtool.io.atomic import write_with  # noqa: E402
-from zgtool.models.servo import frequency_response  # noqa: E402
+from zgtool.figures import new_figure
+from zgtool.models.servo import frequency_response
 
 COHERENCE_MIN = 0.6  # bins below this are drawn faint: the estimate there is mostly noise
 
 
-def check_figure_path(path: str | Path) -> None:
-    """Refuse, before any work, a figure name whose suffix matplotlib cannot write."""
-    suffix = Path(path).suffix.lower().lstrip(".")
-    known = plt.figure().canvas.get_supported_filetypes()
-    plt.close("all")
-    if suffix not in known:
-        raise ZgtoolError(f"{path}: unknown figure format '.{suffix}' (known: {', '.join(sorted(known))})")
-
-
-def plot_servo_fit(path: str | Path, est) -> None:
-    """Write the figure of a fitted ``ServoIdentifier`` to ``path`` (PNG, SVG, PDF by suffix)."""
-    check_figure_path(path)
+def servo_figure(est) -> Figure:
+    """Figure of a fitted ``ServoIdentifier``: Bode plot with coherence (left), the time record,
+    a zoom on the servo's largest move and the residual (right)."""
     fit, data = est.result_, est.data_
-    fig = plt.figure(figsize=(11, 9), constrained_layout=True)
+    fig = new_figure(11, 9.5)
     grid = fig.add_gridspec(3, 2, height_ratios=[2, 2, 1.3])
     ax_mag, ax_ph, ax_coh = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[2, 0])
     ax_t, ax_z, ax_r = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1]), fig.add_subplot(grid[2, 1])
@@ -44,11 +31,15 @@ def plot_servo_fit(path: str | Path, est) -> None:
     fig.suptitle(f"{Path(data.source).name}: tau = {fit.time_constant_s * 1e3:.1f} ms, "
                  f"deadband = {fit.deadband_us:.2f} us, gain = {fit.gain:.4f}, "
                  f"delay = {fit.delay_s * 1e3:.2f} ms, NRMSE = {fit.fit_nrmse:.4f}")
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format=Path(path).suffix.lower().lstrip(".")))
-    plt.close(fig)
+    return fig
 
 
 def _bode(ax_mag, ax_ph, ax_coh, est, fit) -> None:
+    ax_mag.set_ylabel("magnitude (dB)")
+    ax_ph.set_ylabel("phase (deg)")
+    ax_coh.set_ylabel("coherence (unitless)")
+    for ax in (ax_mag, ax_ph, ax_coh):
+        ax.set_xlabel("frequency (Hz)")
     if est.spectrum_ is None:
         ax_mag.text(0.5, 0.5, "record too short for a spectral estimate", ha="center",
                     transform=ax_mag.transAxes)
@@ -74,16 +65,24 @@ def _bode(ax_mag, ax_ph, ax_coh, est, fit) -> None:
     ax_ph.semilogx(fl, np.degrees(np.unwrap(np.angle(hl))), "--", color="C2")
     ax_coh.semilogx(f[pos], coh[pos], color="C0")
     ax_coh.axhline(COHERENCE_MIN, color="0.5", lw=0.8, ls=":")
-    ax_mag.set_ylabel("magnitude (dB)")
-    ax_ph.set_ylabel("phase (deg)")
-    ax_coh.set_ylabel("coherence")
-    ax_coh.set_xlabel("frequency (Hz)")
     ax_coh.set_ylim(0, 1.05)
     ph = np.degrees(np.unwrap(np.angle(h[good])))
     ax_ph.set_ylim(min(ph.min(), -10) - 20, max(ph.max(), 10) + 20)
-    ax_mag.legend(fontsize=8)
+    ax_mag.legend(fontsize=8, loc="lower left")
     for ax in (ax_mag, ax_ph, ax_coh):
         ax.grid(True, which="both", alpha=0.3)
+
+
+def zoom_window(t_s: np.ndarray, position_us: np.ndarray, tau_s: float, width_s: float) -> tuple[float, float]:
+    """A ``width_s`` stretch around the servo's largest move within one time constant ``tau_s``:
+    in a step test the response to its largest step, in a sweep where lag and attenuation are
+    both plain to see; the move starts a quarter into the stretch."""
+    lag = max(1, int(np.searchsorted(t_s, t_s[0] + tau_s)))
+    if position_us.size <= lag:
+        return float(t_s[0]), float(t_s[-1])
+    k = int(np.argmax(np.abs(position_us[lag:] - position_us[:-lag])))
+    start = min(max(t_s[0], t_s[k] - 0.25 * width_s), max(t_s[0], t_s[-1] - width_s))
+    return float(start), float(min(start + width_s, t_s[-1]))
 
 
 def _time(ax_t, ax_z, ax_r, data, sim, fit) -> None:
@@ -92,22 +91,26 @@ def _time(ax_t, ax_z, ax_r, data, sim, fit) -> None:
         ax.plot(t, data.command_us, color="0.6", lw=0.8, label="command")
         ax.plot(t, data.position_us, color="C0", lw=0.8, label="measured position")
         ax.plot(t, sim, color="C1", lw=0.8, label="identified model")
-        ax.set_ylabel("us")
+        ax.set_ylabel("command, position (us)")
+        ax.set_xlabel("time (s)")
         ax.grid(True, alpha=0.3)
-    ax_t.legend(fontsize=8, loc="upper left")
-    # zoom: a window of 20 time constants (at least 40 samples) a quarter into the record,
-    # where the backlash's flat tops and the lag are visible sample by sample
+    # above the axes: in the whole record the traces fill every corner
+    ax_t.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)
+    # zoom: 20 time constants (at least 40 samples) around the servo's largest move, where the
+    # lag, the backlash's flat tops and the whole-us command steps show sample by sample
     width = max(20 * fit.time_constant_s, 40 * float(np.median(np.diff(t))))
-    start = 0.25 * t[-1]
-    ax_z.set_xlim(start, min(start + width, t[-1]))
-    inside = (t >= start) & (t <= start + width)
+    start, end = zoom_window(t, data.position_us, fit.time_constant_s, width)
+    ax_z.set_xlim(start, end)
+    inside = (t >= start) & (t <= end)
     if inside.any():
         vals = np.concatenate([data.command_us[inside], data.position_us[inside], sim[inside]])
         pad = 0.05 * (np.ptp(vals) or 1.0)
         ax_z.set_ylim(vals.min() - pad, vals.max() + pad)
-    ax_z.set_title("zoom", fontsize=9)
+    ax_z.set_title(f"zoom: {start:.2f} to {end:.2f} s, the servo's largest move in one time constant",
+                   fontsize=9)
     resid = data.position_us - sim
     ax_r.plot(t, resid, color="C3", lw=0.6)
-    ax_r.set_ylabel(f"residual (us), rms {fit.residual_rms_us:.3g}")
+    ax_r.set_ylabel("residual (us)")
+    ax_r.set_title(f"measured - model position, RMS {fit.residual_rms_us:.3g} us", fontsize=9)
     ax_r.set_xlabel("time (s)")
     ax_r.grid(True, alpha=0.3)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from zgtool.io.atomic import write_with
+from zgtool.figures import new_figure
 from zgtool.sysid.thrust import ThrustIdentification, pass_direction
 
 
@@ -21,14 +22,16 @@ def _data_panel(ax, ident: ThrustIdentification) -> None:
     ax.axvspan(lo, hi, color="0.9", zorder=0, label="invertible range")
     ax.set_xlabel("command (us)")
     ax.set_ylabel("thrust (N)")
+    handles = ax.get_legend_handles_labels()[0]
     if fit.torque_fit is not None:
         tx = ax.twinx()
         q = stand.torque_nm if np.median(stand.torque_nm) >= 0 else -stand.torque_nm
         tx.plot(stand.command_us, q, ".", ms=3, color="C2")
-        tx.plot(grid, fit.torque_nm(grid), "-", color="C2", lw=1, label=f"torque fit: {fit.torque_fit.name}")
+        handles += tx.plot(grid, fit.torque_nm(grid), "-", color="C2", lw=1,
+                           label=f"torque fit: {fit.torque_fit.name}")
         tx.set_ylabel("torque (N m)", color="C2")
-        tx.legend(loc="lower right", fontsize=7)
-    ax.legend(loc="upper left", fontsize=7)
+    # one legend for both y axes; thrust rises with command, so the low-right corner is clear
+    ax.legend(handles=handles, loc="lower right", fontsize=7)
     ax.set_title("stand data and fit")
 
 
@@ -50,7 +53,7 @@ def _inverse_panel(ax, ident: ThrustIdentification) -> None:
     ax.plot(thrust, cmd, "-", color="C3", lw=1.2, label=f"inverse table ({thrust.size} points)")
     ax.set_xlabel("thrust (N)")
     ax.set_ylabel("command (us)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")
     ax.set_title("static inversion: thrust -> command")
 
 
@@ -65,26 +68,17 @@ def _linearity_panel(ax, ident: ThrustIdentification) -> None:
             label="stand points")
     ax.set_xlabel("commanded thrust through the inverse (N)")
     ax.set_ylabel("measured - commanded thrust (N)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower left")
     ax.set_title(f"linearity: slope {lin['line_slope']:.4f}, RMS {lin['rms_error_n']:.3g} N")
 
 
-def plot_thrust(ident: ThrustIdentification, path: str | Path) -> None:
-    """Write the four-panel figure (PNG, or any format matplotlib knows by the suffix), atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+def thrust_figure(ident: ThrustIdentification) -> Figure:
+    """Four panels: stand data and fit, residuals, the inverse table, the linearity achieved."""
+    fig = new_figure(11, 8)
+    axes = fig.subplots(2, 2)
     _data_panel(axes[0, 0], ident)
     _residual_panel(axes[0, 1], ident)
     _inverse_panel(axes[1, 0], ident)
     _linearity_panel(axes[1, 1], ident)
     fig.suptitle(f"static thrust curve: {Path(ident.stand.source).name}", fontsize=10)
-    fig.tight_layout()
-    fmt = Path(path).suffix.lstrip(".") or "png"
-    try:
-        write_with(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=110))
-    finally:
-        plt.close(fig)
+    return fig
