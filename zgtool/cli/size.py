@@ -45,13 +45,14 @@ def _table(d: dict, title: str) -> Table:
 
 
 def _write_sweep(sweep, out: Path, vehicle: Path | None, vacuum_limit_s: float) -> list[Path]:
+    from zgtool.figures import save_figure
     from zgtool.io.atomic import write_text
-    from zgtool.sizing.plot import plot_sweep
+    from zgtool.sizing.plot import sweep_figure
 
     csv_path, png_path = (out / f"sweep_{sweep.spec.name}.{ext}" for ext in ("csv", "png"))
     refuse_overwrite_input([vehicle], [csv_path, png_path])
     write_text(csv_path, sweep.to_pandas().to_csv(index=False))
-    plot_sweep(sweep, png_path, vacuum_limit_s=vacuum_limit_s)
+    save_figure(sweep_figure(sweep, vacuum_limit_s=vacuum_limit_s), png_path)
     best = sweep.best()
     console.print(f"sweep {sweep.spec.name}: {len(sweep.rows)} points"
                   + (f", best {best['microgravity_time_s']:.3f} s at {best['value']:g}" if best else ", none feasible"))
@@ -80,20 +81,22 @@ def size_command(
     """Size the vehicle: the optimal bang-coast-bang vertical trajectory of the seed's 1-D model
     (max thrust to the 0-g parabola under the ceiling, coast, max braking to rest at the park
     altitude), its microgravity time (s) against the 4 s and 5 s requirements and the 25 kg limit."""
+    from zgtool.figures import figure_format, save_figure
     from zgtool.io.atomic import write_text
     from zgtool.sizing import size
-    from zgtool.sizing.plot import plot_trajectory
+    from zgtool.sizing.plot import trajectory_figure
 
     veh = load_vehicle_opt(vehicle)
     json = json if json is not None else out / "size.json"
     profiles = profiles if profiles is not None else out / "profiles.csv"
     plot = plot if plot is not None else out / "trajectory.png"
     refuse_overwrite_input([vehicle], [json, profiles, plot])
+    figure_format(plot)   # an unknown suffix is refused before any work
     report = size(veh, sweep=sweep, step_s=step_s)
     d = report.result.to_dict()
     console.print(_table(d, f"zgtool size: {veh.source}"))
     write_text(profiles, report.result.to_pandas().to_csv(index=False))
-    plot_trajectory(report.result, plot)
+    save_figure(trajectory_figure(report.result), plot)
     written = [json, profiles, plot]
     if report.sweep is not None:
         written += _write_sweep(report.sweep, out, vehicle, d["vacuum_limit_s"])

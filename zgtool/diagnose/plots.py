@@ -56,8 +56,10 @@ def diagnose_figure(before: dict, after: dict, t_s: np.ndarray, model_label: str
     for ax, name in zip(axes[:, 0], names):
         ax.plot(t_s, before[name], lw=0.8, label="model as given")
         ax.plot(t_s, after[name], lw=0.8, label=model_label)
-        ax.set_ylabel(channel_label(name, " residual"), fontsize=9)
+        ax.set_ylabel(f"{name}\n({_CHANNELS.get(name.rsplit('_', 1)[0], ('', 'as logged'))[1]})", fontsize=9)
         ax.grid(True, alpha=0.3)
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside upper center", ncol=2, fontsize=9)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=9)
+    fig.suptitle("residual = measured - model, body axes (acc: accelerometer; kin: specific force from "
+                 "the logged velocity)", fontsize=9)
     axes[-1, 0].set_xlabel("time (s)")
     return fig

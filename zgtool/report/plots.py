@@ -76,6 +76,7 @@ def axes_figure(a: FlightAssessment) -> Figure:
         tb, lo, hi = envelope(t, f[:, i])
         ax0.fill_between(tb, lo, hi, color=_COLORS[i], lw=0.6, label=name)
     ax0.set_ylabel("specific force (g)")
+    ax0.set_xlabel("time (s)")
     ax0.set_title("Per-axis specific force" + (f" ({s.lowpass_hz:g} Hz low-pass)" if s.lowpass_hz else ""))
     ax0.legend(**_OUTSIDE_RIGHT)
     ax0.grid(True, alpha=0.3)

@@ -2,30 +2,31 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import numpy as np
+from matplotlib.figure import Figure
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from zgtool.io.atomic import write_with  # noqa: E402
+from zgtool.figures import new_figure
 
 _PHASE_COLOURS = {"ascent": "tab:green", "microgravity": "tab:blue", "braking": "tab:red"}
 
 
-def _save(fig, path: str | Path) -> None:
-    try:
-        write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
-    finally:
-        plt.close(fig)
+#: unit of a swept vehicle number, from the suffix of its name (the vehicle file's convention)
+_SUFFIX_UNITS = {"_kg": "kg", "_m": "m", "_m2": "m²", "_s": "s", "_n": "N", "_w": "W", "_us": "us", "_hz": "Hz",
+                 "_mps": "m/s", "_radps": "rad/s", "_nm": "N m", "_g": "g", "_v": "V", "_wh": "Wh", "_deg": "deg"}
 
 
-def plot_trajectory(result, path: str | Path) -> None:
+def swept_label(name: str) -> str:
+    """Axis label of a swept vehicle number: its dotted name and the unit its suffix names."""
+    unit = next((u for suffix, u in sorted(_SUFFIX_UNITS.items(), key=lambda kv: -len(kv[0]))
+                 if name.endswith(suffix)), "as in the vehicle file")
+    return f"{name} ({unit})"
+
+
+def trajectory_figure(result) -> Figure:
     """Altitude, vertical speed and thrust against time, the three phases shaded."""
     tr, d = result.trajectory, result.to_dict()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    fig = new_figure(9, 9)
+    axes = fig.subplots(3, 1, sharex=True)
     spans = [("ascent", 0.0, tr.boost_end_s), ("microgravity", tr.boost_end_s, tr.brake_start_s),
              ("braking", tr.brake_start_s, tr.stop_s)]
     for ax in axes:
@@ -37,7 +38,7 @@ def plot_trajectory(result, path: str | Path) -> None:
     axes[0].axhline(result.park_altitude_m, color="tab:red", ls="--", lw=1,
                     label=f"park {result.park_altitude_m:g} m")
     axes[0].set_ylabel("altitude (m)")
-    axes[0].legend(loc="upper left", fontsize=8)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     axes[0].set_title(f"Bang-coast-bang: {d['microgravity_time_s']:.2f} s of microgravity "
                       f"(vacuum limit {d['vacuum_limit_s']:.2f} s)")
     axes[1].plot(tr.t_s, tr.speed_mps, "k")
@@ -50,12 +51,11 @@ def plot_trajectory(result, path: str | Path) -> None:
     axes[2].axhline(result.weight_n, color="tab:orange", ls=":", lw=1, label="weight")
     axes[2].set_ylabel("thrust, all rotors (N)")
     axes[2].set_xlabel("time (s)")
-    axes[2].legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    _save(fig, path)
+    axes[2].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    return fig
 
 
-def plot_sweep(sweep, path: str | Path, required_s=(4.0, 5.0), vacuum_limit_s: float | None = None) -> None:
+def sweep_figure(sweep, required_s=(4.0, 5.0), vacuum_limit_s: float | None = None) -> Figure:
     """Microgravity time against the swept number; infeasible points marked on the axis."""
     df = sweep.to_pandas()
     x = df[sweep.spec.name].to_numpy(dtype=float)
@@ -63,7 +63,8 @@ def plot_sweep(sweep, path: str | Path, required_s=(4.0, 5.0), vacuum_limit_s: f
     y = np.where(feasible, df["microgravity_time_s"].to_numpy(dtype=float, na_value=np.nan), np.nan)
     held = np.where(feasible, df["microgravity_time_thrust_limited_s"].to_numpy(dtype=float, na_value=np.nan),
                     np.nan)
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = new_figure(9, 5)
+    ax = fig.subplots()
     ax.plot(x, y, "o-", color="tab:blue", label="microgravity time (bang-coast-bang)")
     ax.plot(x, held, "s--", color="tab:purple", ms=4, label="holdable with the available thrust")
     if (~feasible).any():
@@ -72,10 +73,9 @@ def plot_sweep(sweep, path: str | Path, required_s=(4.0, 5.0), vacuum_limit_s: f
         ax.axhline(req, color="tab:green", ls=style, lw=1, label=f"requirement {req:g} s")
     if vacuum_limit_s is not None:
         ax.axhline(vacuum_limit_s, color="tab:gray", ls="-.", lw=1, label=f"vacuum limit {vacuum_limit_s:.2f} s")
-    ax.set_xlabel(sweep.spec.name)
+    ax.set_xlabel(swept_label(sweep.spec.name))
     ax.set_ylabel("microgravity time (s)")
     ax.set_title(f"Trade study: microgravity time against {sweep.spec.name}")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    _save(fig, path)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    return fig

@@ -6,29 +6,22 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
+import control
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import control  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from zgtool.io.atomic import write_with  # noqa: E402
+from zgtool.figures import new_figure, save_figure
 
 
-def _save(fig, path: Path) -> Path:
-    write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
-    return path
-
-
-def bode_figure(name: str, L, rep, path: Path) -> Path:
+def bode_figure(name: str, L, rep) -> Figure:
+    """Bode plot of the open loop ``L`` with its crossover, gain and phase margins marked."""
     w = np.logspace(-1, math.log10(math.pi * 250), 800)
     fr = control.frequency_response(L, w)
     mag_db = 20 * np.log10(np.abs(fr.complex).ravel())
     phase = np.degrees(np.unwrap(np.angle(fr.complex).ravel()))
     f_hz = w / (2 * math.pi)
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    fig = new_figure(7, 6)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.semilogx(f_hz, mag_db)
     a1.axhline(0, color="k", lw=0.6)
     a1.axvline(rep.crossover_hz, color="C1", ls="--", label=f"crossover {rep.crossover_hz:.2f} Hz")
@@ -49,14 +42,16 @@ def bode_figure(name: str, L, rep, path: Path) -> Path:
     a2.legend(loc="lower left")
     for ax in (a1, a2):
         ax.grid(True, which="both", alpha=0.3)
-    return _save(fig, path)
+    return fig
 
 
-def step_figure(result, path: Path, nonlinear=None) -> Path:
+def step_figure(result, nonlinear=None) -> Figure:
     """Unit steps of the closed roll rate loop and the closed roll angle loop (linear model), and
     ``nonlinear`` = (t, roll / step) from the nonlinear plant (zgtool.tuning.validate) if given."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6))
-    for ax, key, label in ((axes[0], "roll.rate", "roll rate / setpoint"), (axes[1], "roll.angle", "roll / setpoint")):
+    fig = new_figure(7, 6)
+    axes = fig.subplots(2, 1)
+    for ax, key, label in ((axes[0], "roll.rate", "roll rate / setpoint (unitless)"),
+                            (axes[1], "roll.angle", "roll / setpoint (unitless)")):
         rep = result.loops[key]
         t = np.linspace(0, 4 * max(rep.settling_time_s, 0.1), 1500)
         resp = control.step_response(result.linear[key][1], t)
@@ -71,17 +66,23 @@ def step_figure(result, path: Path, nonlinear=None) -> Path:
         ax.set_title(f"{key}: rise {rep.rise_time_s:.3f} s, overshoot {rep.overshoot_pct:.1f} %, "
                      f"settling {rep.settling_time_s:.2f} s")
         ax.grid(True, alpha=0.3)
-    axes[1].set_xlabel("time (s)")
-    fig.tight_layout()
-    return _save(fig, path)
+    for ax in axes:
+        ax.set_xlabel("time (s)")
+    return fig
+
+
+def tune_figures(result, nonlinear=None) -> dict[str, Figure]:
+    """Every figure of a tuning by file name: the Bode plot of each loop and the roll step
+    (with ``nonlinear`` = (t, roll / step) from the nonlinear plant drawn over it if given)."""
+    figures = {f"bode_{k.replace('.', '_')}.png": bode_figure(k, result.linear[k][0], rep)
+               for k, rep in result.loops.items()}
+    figures["step_roll.png"] = step_figure(result, nonlinear)
+    return figures
 
 
 def write_figures(result, out_dir: Path, vehicle=None) -> list[Path]:
-    """Bode figures of every loop and the roll step; with ``vehicle`` the step figure also shows
-    the nonlinear plant's response (seed Fig. "response": linear against nonlinear)."""
-    out_dir = Path(out_dir)
-    paths = [bode_figure(k, result.linear[k][0], rep, out_dir / f"bode_{k.replace('.', '_')}.png")
-             for k, rep in result.loops.items()]
+    """Write :func:`tune_figures` into ``out_dir``; with ``vehicle`` the step figure also shows the
+    nonlinear plant's response (seed Fig. "response": linear against nonlinear)."""
     nonlinear = None
     if vehicle is not None:
         from zgtool.tuning.validate import simulate_roll_step
@@ -89,5 +90,4 @@ def write_figures(result, out_dir: Path, vehicle=None) -> list[Path]:
         step = 0.02
         t, roll = simulate_roll_step(vehicle, result.gains, step_rad=step)
         nonlinear = (t, roll / step)
-    paths.append(step_figure(result, out_dir / "step_roll.png", nonlinear))
-    return paths
+    return [save_figure(fig, Path(out_dir) / name) for name, fig in tune_figures(result, nonlinear).items()]
