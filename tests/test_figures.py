@@ -15,6 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.category import UnitData
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
@@ -135,13 +136,14 @@ def test_unknown_suffix_is_refused_in_one_line_naming_the_file(tmp_path):
 
 def assert_labelled(fig) -> None:
     """A Figure with constrained layout; every axes' y label names a unit in parentheses, and
-    its x axis has one too, or shares the x axis with an axes that has."""
+    its x axis has one too, or shares the x axis with an axes that has (a categorical x axis,
+    e.g. exit statuses, has none to name)."""
     assert isinstance(fig, Figure) and isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
     assert fig.axes
     for ax in fig.axes:
         assert UNIT.search(ax.get_ylabel()), f"y label without unit: {ax.get_ylabel()!r} ({ax.get_title()!r})"
-        if ax.get_label() == "<colorbar>":
-            continue
+        if ax.get_label() == "<colorbar>" or isinstance(ax.xaxis.get_units(), UnitData):
+            continue                                    # a colour scale, or named categories on x
         xlabels = [a.get_xlabel() for a in ax.get_shared_x_axes().get_siblings(ax)]
         assert any(UNIT.search(x) for x in xlabels), f"x label without unit: {xlabels} ({ax.get_title()!r})"
 
