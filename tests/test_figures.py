@@ -303,3 +303,19 @@ def test_thrust_and_tune_figures_of_the_reference_vehicle(reference_vehicle):
     assert "step_roll.png" in figures and "bode_roll_rate.png" in figures
     for fig in figures.values():
         assert_labelled(fig)
+
+
+def test_cli_refuses_an_unknown_figure_suffix_before_any_work(tmp_path):
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+
+    res = CliRunner().invoke(app, ["size", "--out", str(tmp_path), "--plot", str(tmp_path / "t.jpgx")])
+    assert res.exit_code == 1
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"zgtool: error: {tmp_path / 't.jpgx'}: unknown figure format")
+    assert "png" in lines[0] and "svg" in lines[0]
+    assert list(tmp_path.iterdir()) == []                # nothing written, not even size.json
+    res = CliRunner().invoke(app, ["size", "--out", str(tmp_path), "--plot", str(tmp_path / "t.svg"),
+                                   "--step-s", "0.02"])
+    assert res.exit_code == 0 and (tmp_path / "t.svg").read_text().lstrip().startswith("<?xml")
