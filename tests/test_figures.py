@@ -78,8 +78,8 @@ def _import_in_subprocess(statement: str) -> list[str]:
     [modules imported, backend afterwards, whether pyplot got imported]."""
     code = ("import importlib, pkgutil, sys, matplotlib, zgtool\n" + statement +
             "\nprint(len(names), matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)\n")
-    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "MPLBACKEND": "svg"}, capture_output=True,
-                         text=True, timeout=300, cwd=PACKAGE.parent)
+    out = subprocess.run([sys.executable, "-c", code], check=False, env={**os.environ, "MPLBACKEND": "svg"},
+                         capture_output=True, text=True, timeout=300, cwd=PACKAGE.parent)
     assert out.returncode == 0, out.stderr
     return out.stdout.split()
 
@@ -264,7 +264,7 @@ def test_servo_figure_zooms_on_a_step_and_labels_time():
 
 def test_sizing_figures(reference_vehicle):
     from zgtool.sizing import size
-    from zgtool.sizing.plot import swept_label, sweep_figure, trajectory_figure
+    from zgtool.sizing.plot import sweep_figure, swept_label, trajectory_figure
 
     report = size(reference_vehicle, sweep="airframe.mass_kg=6:12:3")
     assert_labelled(trajectory_figure(report.result))
@@ -281,7 +281,7 @@ def test_bode_and_step_figures_of_a_known_loop():
     from zgtool.tuning.plots import bode_figure, step_figure
 
     loop = control.tf([40.0], [1.0, 6.0, 0.0]) * control.tf([1.0], [0.01, 1.0])     # type-1 loop with a lag
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
+    gm, pm, _, _, wgc, _ = control.stability_margins(loop)
     rep = SimpleNamespace(crossover_hz=wgc / (2 * np.pi), gain_margin_db=20 * np.log10(gm), phase_margin_deg=pm,
                           disk_margin=0.8, rise_time_s=0.2, overshoot_pct=10.0, settling_time_s=1.0)
     assert_labelled(bode_figure("roll.rate", loop, rep))

@@ -26,6 +26,12 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return Figure(figsize=(width_in, height_in), layout="constrained")
 
 
+def legend_outside(ax, **options):
+    """The legend of ``ax`` to the right of it, clear of the data (constrained layout makes room)."""
+    return ax.legend(**{"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8, "borderaxespad": 0.0,
+                        **options})
+
+
 def figure_format(path: str | Path) -> str:
     """The format matplotlib writes for ``path``'s suffix (png, svg, pdf, ...); an unknown or
     missing suffix is refused with one line naming the file, before any work is done."""

@@ -8,14 +8,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from zgtool.constants import G0
-from zgtool.figures import new_figure
+from zgtool.figures import legend_outside, new_figure
 from zgtool.report.assess import FlightAssessment
 from zgtool.report.spectra import spectrogram_g2_hz
 
 _MAX_POINTS = 4000
 _COLORS = ("tab:blue", "tab:orange", "tab:green")
-#: legend to the right of its axes, clear of the data (constrained layout makes room)
-_OUTSIDE_RIGHT = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8, "borderaxespad": 0.0}
 
 
 def _axes(width_in: float, height_in: float, rows: int = 1):
@@ -62,7 +60,7 @@ def level_figure(a: FlightAssessment) -> Figure:
     ax.set_ylabel("level (g)")
     filt = f"{s.lowpass_hz:g} Hz low-pass" if s.lowpass_hz else "no low-pass"
     ax.set_title(f"Microgravity level ({filt})")
-    ax.legend(**_OUTSIDE_RIGHT)
+    legend_outside(ax)
     ax.grid(True, which="both", alpha=0.3)
     return fig
 
@@ -78,7 +76,7 @@ def axes_figure(a: FlightAssessment) -> Figure:
     ax0.set_ylabel("specific force (g)")
     ax0.set_xlabel("time (s)")
     ax0.set_title("Per-axis specific force" + (f" ({s.lowpass_hz:g} Hz low-pass)" if s.lowpass_hz else ""))
-    ax0.legend(**_OUTSIDE_RIGHT)
+    legend_outside(ax0)
     ax0.grid(True, alpha=0.3)
     if s.longest_window is not None:
         w0, w1 = s.longest_window
@@ -134,7 +132,7 @@ def bands_figure(a: FlightAssessment) -> Figure:
                     label="sensor noise\nshare (RSS)")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.legend(**_OUTSIDE_RIGHT)
+        legend_outside(ax)
     ax.set_xlabel("one-third-octave band centre (Hz)")
     ax.set_ylabel("band RMS (g)")
     ax.set_title("One-third-octave band RMS, longest window (unfiltered)")
@@ -162,7 +160,7 @@ def curve_figure(flights, labels=None) -> Figure:
     ax.set_xlabel("threshold (g)")
     ax.set_ylabel("longest window (s)")
     ax.set_title("Longest window against threshold")
-    ax.legend(**_OUTSIDE_RIGHT)
+    legend_outside(ax)
     ax.grid(True, which="both", alpha=0.3)
     return fig
 
@@ -180,7 +178,7 @@ def aligned_levels_figure(flights, labels) -> Figure:
     ax.set_xlabel("time from longest-window start (s)")
     ax.set_ylabel("level (g)")
     ax.set_title("Levels of the compared flights, aligned")
-    ax.legend(**_OUTSIDE_RIGHT)
+    legend_outside(ax)
     ax.grid(True, which="both", alpha=0.3)
     return fig
 

@@ -10,13 +10,11 @@ from matplotlib.patches import Rectangle
 from matplotlib.ticker import MaxNLocator
 
 from zgtool.constants import G0
-from zgtool.figures import new_figure
+from zgtool.figures import legend_outside, new_figure
 from zgtool.io.flightlog import ACC, SERVO_CMD, FlightLog
 
 MODE_COLOURS = {"manual": "#dddddd", "countdown": "#f5e6a8", "ascent": "#f4b183", "microgravity": "#a9d18e",
                 "braking": "#9dc3e6", "hold": "#c9c9ff", "abort": "#ff9999", "terminate": "#ff4d4d"}
-#: legend placed to the right of its axes, outside the data (constrained layout makes room)
-OUTSIDE_RIGHT = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8, "borderaxespad": 0.0}
 
 
 def shade_modes(ax, log: FlightLog) -> None:
@@ -47,12 +45,12 @@ def mission_figure(log: FlightLog, threshold_g: float, title: str = "", fixed_pi
     axes[2].axhline(threshold_g, color="tab:red", ls="--", label=f"threshold\n{threshold_g:g} g")
     axes[2].set_ylabel("level (g)")
     axes[2].set_ylim(1e-5, 10)
-    axes[2].legend(**OUTSIDE_RIGHT)
+    legend_outside(axes[2])
     for i, name in enumerate(SERVO_CMD):
         axes[3].plot(t, log[name], lw=0.8, label=f"rotor {i + 1}")
     axes[3].set_ylabel("rotor speed command (rad/s)" if fixed_pitch else "servo command (us)")
     axes[3].set_xlabel("time (s)")
-    axes[3].legend(**OUTSIDE_RIGHT)
+    legend_outside(axes[3])
     for ax in axes:
         shade_modes(ax, log)
         ax.grid(True, alpha=0.3)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from zgtool.figures import new_figure
+from zgtool.figures import legend_outside, new_figure
 
 _PHASE_COLOURS = {"ascent": "tab:green", "microgravity": "tab:blue", "braking": "tab:red"}
 
@@ -38,7 +38,7 @@ def trajectory_figure(result) -> Figure:
     axes[0].axhline(result.park_altitude_m, color="tab:red", ls="--", lw=1,
                     label=f"park {result.park_altitude_m:g} m")
     axes[0].set_ylabel("altitude (m)")
-    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    legend_outside(axes[0])
     axes[0].set_title(f"Bang-coast-bang: {d['microgravity_time_s']:.2f} s of microgravity "
                       f"(vacuum limit {d['vacuum_limit_s']:.2f} s)")
     axes[1].plot(tr.t_s, tr.speed_mps, "k")
@@ -51,7 +51,7 @@ def trajectory_figure(result) -> Figure:
     axes[2].axhline(result.weight_n, color="tab:orange", ls=":", lw=1, label="weight")
     axes[2].set_ylabel("thrust, all rotors (N)")
     axes[2].set_xlabel("time (s)")
-    axes[2].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    legend_outside(axes[2])
     return fig
 
 
@@ -77,5 +77,5 @@ def sweep_figure(sweep, required_s=(4.0, 5.0), vacuum_limit_s: float | None = No
     ax.set_ylabel("microgravity time (s)")
     ax.set_title(f"Trade study: microgravity time against {sweep.spec.name}")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    legend_outside(ax)
     return fig
