@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from zgtool.diagnose.select import DETECTION_DELTA_BIC, Diagnoser
+from zgtool.diagnosis.select import DETECTION_DELTA_BIC, Diagnoser
 from zgtool.io.flightlog import FlightLog
 from zgtool.tuning.defaults import resolve_gains
 from zgtool.sim.simulator import SimConfig, simulate_mission

@@ -8,7 +8,7 @@ import statistics
 import time
 
 from zgtool.dynamics.model import build_model
-from zgtool.tuning import tune, tune_gains
+from zgtool.tuning.tune import tune, tune_gains
 from zgtool.vehicle import load_vehicle
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from zgtool.diagnose.select import DETECTION_DELTA_BIC, Diagnoser, effective_n, lag1
+from zgtool.diagnosis.select import DETECTION_DELTA_BIC, Diagnoser, effective_n, lag1
 from zgtool.io.flightlog import FlightLog
 
 #: effect -> (the [effects] table flown, the parameter checked, its true value, relative tolerance).
@@ -263,9 +263,9 @@ def test_ground_effect_is_not_observable_on_the_reference_mission():
     the replay can use (1 s of filter margin after ground contact) is ~20 m up, where the ground
     effect's thrust gain is (0.33/(4*20))^2 ~ 2e-5. Its signature on the used samples is then below
     the accelerometer's noise floor, so no flight of this mission can name it."""
-    from zgtool.diagnose.candidates import Context, candidate
-    from zgtool.diagnose.replay import prepare
-    from zgtool.diagnose.select import noise_floor, residuals
+    from zgtool.diagnosis.candidates import Context, candidate
+    from zgtool.diagnosis.replay import prepare
+    from zgtool.diagnosis.select import noise_floor, residuals
 
     veh = reference()
     ctx = Context(prepare(flight({"ground_effect": {"strength": 1.0}}, 1), veh), veh)

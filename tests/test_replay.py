@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tests.test_diagnose import CASES, flight, reference
-from zgtool.diagnose.replay import replay_summary, signal_metrics
+from zgtool.diagnosis.replay import replay_summary, signal_metrics
 
 
 @pytest.fixture(scope="module")

@@ -154,7 +154,7 @@ def test_faulted_monte_carlo_stays_inside(vehicle, gains):
 
 def test_default_gains_are_what_tune_gives(vehicle):
     # Issue: the simulator's default gains must be `zgtool tune`'s for the vehicle in use.
-    from zgtool.tuning import tune_gains
+    from zgtool.tuning.tune import tune_gains
 
     slow = dataclasses.replace(vehicle, servo=dataclasses.replace(vehicle.servo, time_constant_s=0.15))
     for veh in (vehicle, slow):

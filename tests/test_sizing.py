@@ -154,7 +154,10 @@ def test_brake_start_matches_backward_integration_from_park(reference_vehicle):
     def rhs(x):
         return np.array([x[1], model.brake_accel(x[0], x[1])])
     def step(x, dt):
-        k1 = rhs(x); k2 = rhs(x + dt / 2 * k1); k3 = rhs(x + dt / 2 * k2); k4 = rhs(x + dt * k3)
+        k1 = rhs(x)
+        k2 = rhs(x + dt / 2 * k1)
+        k3 = rhs(x + dt / 2 * k2)
+        k4 = rhs(x + dt * k3)
         return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     def energy(x):
         return x[0] + x[1] ** 2 / (2 * G0) - 119.92

@@ -382,7 +382,7 @@ def _py(f):
 
 def test_numpy_scan_fallback_equals_the_loops(rng):
     # without numba the model runs as prefix scans; they must be the same model to rounding
-    from zgtool.sysid import servo_model as sm
+    from zgtool.models import servo as sm
 
     t = np.sort(rng.uniform(0.0, 5.0, 3000))
     u = np.round(NEUTRAL + 30 * np.sin(2 * np.pi * 0.7 * t) + 5 * rng.standard_normal(t.size))
@@ -396,7 +396,7 @@ def test_numpy_scan_fallback_equals_the_loops(rng):
 
 
 def test_fit_is_the_same_without_numba(rng, monkeypatch):
-    from zgtool.sysid import servo_model as sm
+    from zgtool.models import servo as sm
 
     data = synthetic(rng, 0.07, 4.0, 200, 0.5, 30, duration_s=8.0)
     with_numba = identify_servo(data).result_

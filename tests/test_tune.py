@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from zgtool.cli.main import app
 from zgtool.control.gains import load_gains
 from zgtool.errors import ZgtoolError
-from zgtool.tuning import TuneSpec, tune, tune_gains
+from zgtool.tuning.tune import TuneSpec, tune, tune_gains
 from zgtool.tuning import loops
 from zgtool.tuning.linearize import operating_points
 

@@ -33,7 +33,7 @@ def diagnose_command(
     """Force replay (equation error) of the log against the model, then fit every effect of the
     library (SPEC section 5) and name the one the data support by the information criterion, or
     "none". Prints the ranking, the parameters with 95 % intervals and the gap before/after."""
-    from zgtool.diagnose.select import DETECTION_DELTA_BIC, diagnose_paths
+    from zgtool.diagnosis.select import DETECTION_DELTA_BIC, diagnose_paths
 
     refuse_overwrite_input(logs + ([vehicle] if vehicle else []), [json, write_vehicle, html])
     veh = load_vehicle_opt(vehicle)
@@ -41,13 +41,13 @@ def diagnose_command(
     _print(result)
     write_json_opt(json, result.to_dict())
     if write_vehicle is not None:
-        from zgtool.diagnose.vehicle_toml import write_vehicle as _write
+        from zgtool.diagnosis.vehicle_toml import write_vehicle as _write
 
         _write(veh, result.effects_table(), write_vehicle,
                note=f"effects {', '.join(result.effects_table()) or 'none'} fitted on {result.fit_log}")
         console.print(f"wrote {write_vehicle}")
     if html is not None:
-        from zgtool.diagnose.html import write_html
+        from zgtool.diagnosis.html import write_html
 
         write_html(result, veh, logs, html)
         console.print(f"wrote {html}")

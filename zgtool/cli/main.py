@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from zgtool import __version__
+from zgtool.version import __version__
 
 app = typer.Typer(
     name="zgtool",

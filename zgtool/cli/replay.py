@@ -1,5 +1,5 @@
 """``zgtool simulate --replay LOG``: drive the model with the log's own states and servo commands
-and compare with what was measured (numerics in zgtool.diagnose.replay)."""
+and compare with what was measured (numerics in zgtool.diagnosis.replay)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from zgtool.cli.common import console, refuse_overwrite_input, write_json_opt
 
 
 def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | None) -> None:
-    from zgtool.diagnose.plots import replay_figure
-    from zgtool.diagnose.replay import replay_summary
+    from zgtool.diagnosis.plots import replay_figure
+    from zgtool.diagnosis.replay import replay_summary
     from zgtool.io import read_log
     from zgtool.io.atomic import write_bytes, write_json
 

@@ -65,7 +65,7 @@ def tune_command(
     about hover; print gains, crossover (Hz), phase/gain/disk margins, step metrics and the
     margins at the servo time constant +-30 %. The JSON is what `simulate --gains` reads.
     Specifications that cannot be met are refused with the limiting reason."""
-    from zgtool.tuning import TuneSpec, tune
+    from zgtool.tuning.tune import TuneSpec, tune
 
     refuse_overwrite_input([vehicle], [json])
     spec = TuneSpec(phase_margin_deg=phase_margin_deg, gain_margin_db=gain_margin_db,

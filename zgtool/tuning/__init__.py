@@ -1,5 +1,4 @@
-"""Cascaded PID tuning on the linearized simulator model (`zgtool tune`)."""
+"""Cascaded PID tuning on the linearized simulator model (`zgtool tune`): ``zgtool.tuning.tune``.
 
-from zgtool.tuning.tune import TuneResult, TuneSpec, tune, tune_gains
-
-__all__ = ["TuneResult", "TuneSpec", "tune", "tune_gains"]
+The package itself imports nothing, so ``zgtool.tuning.defaults`` (cached gains) does not load
+python-control."""

@@ -6,7 +6,7 @@ import base64
 import html
 from pathlib import Path
 
-from zgtool.diagnose.plots import diagnose_figure
+from zgtool.diagnosis.plots import diagnose_figure
 from zgtool.io.atomic import write_text
 
 _CSS = """body{font-family:system-ui,sans-serif;max-width:60rem;margin:auto;padding:1rem;color:#222}

@@ -19,7 +19,7 @@ residual; this repeats while the best clears the threshold, at most ``MAX_EFFECT
 
 The gap is shown two ways: the force-replay gap (``gap``, noise-floor units) and the
 trajectory-replay gap: short open-loop simulations re-initialised from the logged state
-(``zgtool.diagnose.replay.trajectory_replay``), RMS of the NED velocity error at the window ends
+(``zgtool.diagnosis.replay.trajectory_replay``), RMS of the NED velocity error at the window ends
 (m/s), with the model before and after the found effects.
 """
 
@@ -34,8 +34,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from zgtool.diagnose.candidates import CANDIDATES, Candidate, Context, Prediction, joint
-from zgtool.diagnose.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
+from zgtool.diagnosis.candidates import CANDIDATES, Candidate, Context, Prediction, joint
+from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
 
 #: BIC drop a candidate must clear to be named. Kass & Raftery (JASA 90(430), 1995, sec. 3.2)

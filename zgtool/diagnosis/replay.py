@@ -16,7 +16,7 @@ Every signal goes through the same zero-phase low-pass (Butterworth run forward 
 Gustafsson, "Determining the initial states in forward-backward filtering", IEEE TSP 44(4), 1996,
 for why the ends must be trimmed) before it is decimated, so both sides of each comparison see the
 same filter. The equation error of a correct model is then noise only; an effect shows as a
-systematic residual with a signature (``zgtool.diagnose.candidates``).
+systematic residual with a signature (``zgtool.diagnosis.candidates``).
 """
 
 from __future__ import annotations

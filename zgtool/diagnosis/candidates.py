@@ -35,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from zgtool.diagnose.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
+from zgtool.diagnosis.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
 from zgtool.dynamics.model import build_model
 
