@@ -255,12 +255,12 @@ def test_reference_sweeps_agree_with_each_other_and_the_seed(shared_dir):
         noise = np.std(np.diff(data.position_us[data.t_s < 10.0], 2)) / np.sqrt(6)
         assert fits[name].ljung_box["p_value"] > 0.001
         assert fits[name].residual_rms_us < 1.1 * noise
-    s, l = fits["small"], fits["large"]
+    s, lg = fits["small"], fits["large"]
     for key, bias in (("time_constant_s", 0.002 * 0.075), ("deadband_us", 0.05), ("gain", 0.001)):
-        gap = abs(getattr(s, key) - getattr(l, key))
-        assert gap < 3 * np.hypot(s.stderr[key], l.stderr[key]) + bias, key
+        gap = abs(getattr(s, key) - getattr(lg, key))
+        assert gap < 3 * np.hypot(s.stderr[key], lg.stderr[key]) + bias, key
     # the seed: tau = 0.075 s, 5 us backlash (section "System Identification of actuators")
-    for fit in (s, l):
+    for fit in (s, lg):
         assert abs(fit.time_constant_s - 0.075) < 3 * fit.stderr["time_constant_s"] + 0.002 * 0.075
         assert abs(fit.deadband_us - 5.0) < 3 * fit.stderr["deadband_us"] + 0.05
 

@@ -31,7 +31,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from zgtool.atmosphere import isa_density, isa_density_k
+from zgtool.atmosphere import isa_density, isa_formula
 from zgtool.constants import G0
 
 N_STATE = 18
@@ -122,7 +122,8 @@ _P_INFLOW, _P_VRS, _P_VH, _P_GROUND = (_LAYOUT[k] for k in ("inflow_slope_n_per_
 _P_DROOP, _P_GK, _P_GC = (_LAYOUT[k] for k in ("droop_per_j", "ground_k_n_per_m", "ground_c_n_s_per_m"))
 
 
-air_density_k = isa_density_k
+#: The ISA law (zgtool.atmosphere.isa_formula) compiled for the kernels.
+air_density_k = njit(cache=True)(isa_formula)
 
 
 def air_density(altitude_m: float) -> float:

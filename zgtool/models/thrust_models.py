@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy import interpolate, optimize
 
 from zgtool.errors import ZgtoolError
 
@@ -154,6 +153,8 @@ class SplineModel:
 
     @cached_property
     def _spl(self):
+        from scipy import interpolate   # scipy loads only for the spline kinds (vehicle load stays light)
+
         return interpolate.BSpline(np.asarray(self.t), np.asarray(self.c), self.k, extrapolate=True)
 
     @cached_property
@@ -187,6 +188,8 @@ class PchipModel:
 
     @cached_property
     def _pchip(self):
+        from scipy import interpolate
+
         return interpolate.PchipInterpolator(np.asarray(self.x_us), np.asarray(self.y), extrapolate=True)
 
     @cached_property
@@ -291,6 +294,8 @@ def fit_symmetric(x, y, kind: str, scale: float) -> BasisModel:
     grid = np.linspace(lo, hi, 41)
     best = grid[int(np.argmin([sse(v) for v in grid]))]
     step = grid[1] - grid[0]
+    from scipy import optimize
+
     res = optimize.minimize_scalar(sse, bounds=(max(lo, best - step), min(hi, best + step)),
                                    method="bounded", options={"xatol": 1e-3})
     x0 = float(res.x)
@@ -310,6 +315,8 @@ def fit_momentum(x, y, scale: float) -> BasisModel:
     starts = [(a, b) for a in np.linspace(lo, hi, 9) for b in np.log([0.3, 3.0, 30.0, 300.0])]
     p0 = min(starts, key=sse)
     # Stop at 1e-3 us in x0 / 1e-3 in log g, or an SSE change of 1e-9 of its start value.
+    from scipy import optimize
+
     res = optimize.minimize(sse, p0, method="Nelder-Mead",
                             options={"xatol": 1e-3, "fatol": 1e-9 * sse(p0), "maxiter": 400})
     x0 = float(np.clip(res.x[0], lo, hi))
@@ -324,6 +331,8 @@ def fit_spline(x, y, n_interior: int) -> SplineModel:
     t = np.r_[[lo] * 4, inner, [hi] * 4]
     order = np.argsort(x, kind="stable")
     try:
+        from scipy import interpolate
+
         spl = interpolate.make_lsq_spline(x[order], y[order], t, k=3)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise _Unfittable(str(exc)) from None
