@@ -1,4 +1,5 @@
-"""Build the plant's float parameters from a Vehicle, once per simulation."""
+"""Build the plant's float parameters from a Vehicle, once per simulation, and the one rule for
+which actuator lag, backlash and delay the plant flies and which the flight computer assumes."""
 
 from __future__ import annotations
 
@@ -70,3 +71,33 @@ def build_model(vehicle: Vehicle, fixed_pitch: bool = False, table_points: int =
     return VehicleModel(plant=plant, effects=eff, thrust_min_n=0.0 if fixed_pitch else t_min,
                         thrust_max_n=t_max, command_lo_us=lo, command_hi_us=hi, fixed_pitch=fixed_pitch,
                         max_rotor_speed_radps=w_max)
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """One actuator's first-order lag, backlash (play) width and pure delay, alike on all rotors."""
+
+    time_constant_s: float
+    deadband_us: float
+    delay_s: float
+
+
+def actuator_params(vehicle: Vehicle, model: VehicleModel, *, assumed: bool = False) -> ActuatorParams:
+    """The actuator the plant flies, or with ``assumed`` the one the flight computer models.
+
+    Fixed pitch: the motor's lag ``FIXED_PITCH_MOTOR_TAU_S``, no backlash. Variable pitch: the
+    vehicle file's ``[servo]`` time constant and deadband. The plant's are overridden by
+    ``[effects.servo_lag]`` and ``[effects.servo_deadband]`` and delayed by
+    ``[effects.actuator_delay]`` (any variant); the flight computer reads the vehicle file only
+    (effects are what it does not know), so it assumes no delay.
+    """
+    eff = model.effects
+    delay_s = 0.0 if assumed else eff.actuator_delay_s
+    if model.fixed_pitch:
+        return ActuatorParams(FIXED_PITCH_MOTOR_TAU_S, 0.0, delay_s)
+    tau_s, width_us = vehicle.servo.time_constant_s, vehicle.servo.deadband_us
+    if not assumed and eff.servo_time_constant_s is not None:
+        tau_s = eff.servo_time_constant_s
+    if not assumed and eff.servo_deadband_us is not None:
+        width_us = eff.servo_deadband_us
+    return ActuatorParams(tau_s, width_us, delay_s)

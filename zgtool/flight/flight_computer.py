@@ -19,7 +19,7 @@ from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionPlan
-from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, SERVO_READBACK_SIGMA_US, VehicleModel
+from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
 GROUND_IDLE_FRACTION = 0.6
@@ -109,7 +109,8 @@ class FlightComputer:
         t_max = model.thrust_max_n
         self.attitude = AttitudeController(gains, dt, torque_limits(vehicle, model, self.inverter))
         self.altitude = AltitudeHold(dt)
-        tau = FIXED_PITCH_MOTOR_TAU_S if model.fixed_pitch else vehicle.servo.time_constant_s
+        actuator = actuator_params(vehicle, model, assumed=True)
+        tau = actuator.time_constant_s
         self.zero_g = SpecificForceLoop(gains.vertical_accel, gains.accel_filter_hz, dt, self.mass, tau)
         self.mission = MissionLogic(MissionPlan(
             manual_s=MANUAL_BEFORE_SWITCH_S, countdown_s=vehicle.mission.countdown_s, apex_m=vehicle.mission.apex_m,
@@ -123,8 +124,8 @@ class FlightComputer:
         # out (gusts, estimator error), as zgtool.safety.geofence asks
         self.geofence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
         self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
-        self.compensator = ServoCompensator(0.0 if model.fixed_pitch else vehicle.servo.time_constant_s,
-                                            0.0 if model.fixed_pitch else vehicle.servo.deadband_us, dt,
+        # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
+        self.compensator = ServoCompensator(0.0 if model.fixed_pitch else tau, actuator.deadband_us, dt,
                                             vehicle.servo.neutral_us)
         self.drag_error = DragObserver(model, vehicle, dt)
         self.accel_bias = GroundBiasEstimator()

@@ -1,7 +1,13 @@
 """The servo model: a backlash (play) operator, an optional pure delay and a first-order lag.
 
-``simulate_servo`` is the pure, fast model the simulator, the diagnose tool and the servo fit
-share. In the time domain, for a command ``u(t)`` in PWM microseconds:
+The model is written once, as two scalar steps: ``play_step`` (one sample of the backlash) and
+``lag_step`` with ``lag_gain`` (one zero-order-hold step of the lag). The batch form
+``simulate_servo`` (servo fit, diagnose) runs them in compiled loops; the streaming forms call
+the same steps one sample at a time: the fault detector's onboard model
+(``zgtool.safety.fault_detector.ServoModel``) and the simulator's servo chain
+(``zgtool.sim.actuators.ServoChain``, whose lag is the plant's actuator state, integrated with
+the rigid body in ``zgtool.dynamics.plant``). In the time domain, for a command ``u(t)`` in PWM
+microseconds:
 
 1. Backlash of total width ``w = deadband_us``, the "play" operator of hysteresis theory
    (Brokate and Sprekels, *Hysteresis and Phase Transitions*, Springer 1996, chapter 2, the
@@ -55,6 +61,38 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
         return lambda f: f
 
 
+def play_step(u_us: float, b_us: float, half_width_us: float) -> float:
+    """One sample of the play operator (module doc, 1): ``b`` moved just enough to lie within
+    ``half_width_us`` of the input ``u``. The readable reference of the compiled loops below."""
+    lo = u_us - half_width_us
+    if b_us < lo:
+        return lo
+    hi = u_us + half_width_us
+    if b_us > hi:
+        return hi
+    return b_us
+
+
+def lag_gain(dt_s: float, time_constant_s: float) -> float:
+    """``1 - exp(-dt / tau)``, the fraction of the gap to its held input the lag closes in ``dt``
+    (module doc, 3); 1 (follow at once) for ``tau = 0``."""
+    if time_constant_s > 0.0:
+        return 1.0 - math.exp(-dt_s / time_constant_s)
+    return 1.0
+
+
+def lag_step(x: float, target: float, gain: float) -> float:
+    """One zero-order-hold step of the lag with gain ``lag_gain(dt, tau)``; exact for gain 1."""
+    if gain >= 1.0:
+        return target
+    return x + gain * (target - x)
+
+
+_play_step_k = njit(cache=True)(play_step)
+_lag_gain_k = njit(cache=True)(lag_gain)
+_lag_step_k = njit(cache=True)(lag_step)
+
+
 def backlash(u, width, b0):
     """Play operator of total width ``width`` (>= 0) with initial output ``b0`` (see module doc)."""
     u = np.ascontiguousarray(u, dtype=float)
@@ -63,23 +101,19 @@ def backlash(u, width, b0):
 
 @njit(cache=True)
 def _backlash_loop(u, width, b0):
+    """``play_step`` over a record."""
     r = 0.5 * width
     out = np.empty(u.size)
     b = b0
     for k in range(u.size):
-        lo = u[k] - r
-        hi = u[k] + r
-        if b < lo:
-            b = lo
-        elif b > hi:
-            b = hi
+        b = _play_step_k(u[k], b, r)
         out[k] = b
     return out
 
 
 @njit(cache=True)
 def _lag_loop(t, v, tau, delay, x0, v0):
-    """First-order lag of the zero-order-held input ``v`` delayed by ``delay`` (module doc, 2-3).
+    """``lag_step`` of the zero-order-held input ``v`` delayed by ``delay`` (module doc, 2-3).
 
     ``v0`` is the input before ``t[0] + delay``. Each sample interval is integrated exactly,
     split where the delayed input changes (at ``t[j] + delay``).
@@ -98,10 +132,7 @@ def _lag_loop(t, v, tau, delay, x0, v0):
             end = t[k]
             if j + 1 < n and t[j + 1] + delay < end:
                 end = t[j + 1] + delay
-            if tau > 0.0:
-                x += (1.0 - math.exp(-(end - now) / tau)) * (val - x)
-            else:
-                x = val
+            x = _lag_step_k(x, val, _lag_gain_k(end - now, tau))
             now = end
         out[k] = x
     return out
@@ -168,8 +199,7 @@ def simulate_servo(t_s, command_us, time_constant_s, deadband_us, gain=1.0, dela
         x0 = float(u[0])
     else:
         x0 = center_us + (float(initial_position_us) - center_us - offset_us) / gain
-    r = 0.5 * deadband_us
-    b0 = min(max(x0, u[0] - r), u[0] + r)
+    b0 = play_step(float(u[0]), x0, 0.5 * deadband_us)
     b = backlash(u, float(deadband_us), b0)
     lag = _lag_loop if HAVE_NUMBA else _lag_scan
     x = lag(t, b, float(time_constant_s), float(delay_s), x0, b0)

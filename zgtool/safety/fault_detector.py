@@ -7,7 +7,8 @@ without a break, so that single noisy samples do not trip it.
 
 The model is the seed's servo: a backlash (play) of total width ``deadband_us`` on the PWM command
 (the seed's 5 us dead band for servo backlash), then the first-order lag H(s) = 1/(tau s + 1)
-discretised exactly for a command held over each period: y += (1 - exp(-dt/tau)) (b - y).
+discretised exactly for a command held over each period: y += (1 - exp(-dt/tau)) (b - y). Both
+are the steps of ``zgtool.models.servo``, the model the servo fit identifies.
 
 Timing convention (``sample_delay``): 0 means position[k] already reflects command[k] (the model
 is advanced with command[k] before the comparison), which is how the reference bench sweeps are
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zgtool.errors import ZgtoolError
+from zgtool.models.servo import lag_gain, lag_step, play_step
 
 N_ROTORS = 4
 
@@ -72,7 +74,8 @@ def noise_sigma_us(positions_us) -> float:
 
 
 class ServoModel:
-    """N servos as play (total width ``deadband_us``) then first-order lag, on plain floats."""
+    """N servos as play (total width ``deadband_us``) then first-order lag, on plain floats: the
+    streaming form of ``zgtool.models.servo`` (its ``play_step`` and ``lag_step``)."""
 
     __slots__ = ("time_constant_s", "half_band_us", "play", "position", "_dt", "_c")
 
@@ -88,24 +91,19 @@ class ServoModel:
     def reset(self, positions_us, commands_us=None) -> None:
         """At rest at ``positions_us``; with commands, the play state is placed within half the band of them."""
         self.position = [float(p) for p in positions_us]
-        hb = self.half_band_us
         if commands_us is None:
             self.play = list(self.position)
         else:
-            self.play = [min(max(p, u - hb), u + hb) for p, u in zip(self.position, commands_us)]
+            self.play = [play_step(u, p, self.half_band_us) for p, u in zip(self.position, commands_us)]
 
     def step(self, commands_us, dt: float) -> list[float]:
         """Hold ``commands_us`` for ``dt`` seconds; returns the positions at the end."""
         if dt != self._dt:
-            self._dt, self._c = dt, 1.0 - math.exp(-dt / self.time_constant_s)
+            self._dt, self._c = dt, lag_gain(dt, self.time_constant_s)
         c, hb, play, pos = self._c, self.half_band_us, self.play, self.position
         for i, u in enumerate(commands_us):
-            b = play[i]
-            if u > b + hb:
-                b = play[i] = u - hb
-            elif u < b - hb:
-                b = play[i] = u + hb
-            pos[i] += c * (b - pos[i])
+            b = play[i] = play_step(u, play[i], hb)
+            pos[i] = lag_step(pos[i], b, c)
         return pos
 
 

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 
 from zgtool.errors import ZgtoolError
-from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, VehicleModel
+from zgtool.dynamics.model import VehicleModel, actuator_params
+from zgtool.models.servo import play_step
 
 FAULT_KINDS = ("stuck", "runaway", "slow", "loss")
 
@@ -41,19 +42,15 @@ class ServoChain:
     """Plant side: optional pure delay, backlash (play operator) of the deadband width, then the
     first-order lag (in the plant state); faults change the chain from their injection time.
 
-    Backlash/play operator: the output follows the input only once the input has moved half the
-    band width past it (Tao & Kokotovic, Adaptive Control of Systems with Actuator and Sensor
-    Nonlinearities, Wiley 1996, ch. 2)."""
+    The backlash is ``zgtool.models.servo.play_step``, the servo model's play, fed one command
+    at a time; the actuator's parameters are ``actuator_params`` (vehicle, effects, variant)."""
 
     def __init__(self, vehicle, model: VehicleModel, dt: float, faults=(), initial_us=None):
-        eff = model.effects
+        actuator = actuator_params(vehicle, model)
         self.fixed_pitch = model.fixed_pitch
-        tau = FIXED_PITCH_MOTOR_TAU_S if model.fixed_pitch else (eff.servo_time_constant_s or
-                                                                 vehicle.servo.time_constant_s)
-        self.inv_tau = 1.0 / tau
-        self.width = 0.0 if model.fixed_pitch else (eff.servo_deadband_us if eff.servo_deadband_us is not None
-                                                     else vehicle.servo.deadband_us)
-        self.delay_steps = int(round(eff.actuator_delay_s / dt))
+        self.inv_tau = 1.0 / actuator.time_constant_s
+        self.width = actuator.deadband_us
+        self.delay_steps = int(round(actuator.delay_s / dt))
         self.hi = model.max_rotor_speed_radps if model.fixed_pitch else model.command_hi_us
         start = list(initial_us) if initial_us is not None else [vehicle.servo.neutral_us] * 4
         self.backlash = start[:]
@@ -69,13 +66,7 @@ class ServoChain:
         half = 0.5 * self.width
         targets, inv_tau, scale = [], [], []
         for i in range(4):
-            b = self.backlash[i]
-            c = commands[i]
-            if c > b + half:
-                b = c - half
-            elif c < b - half:
-                b = c + half
-            self.backlash[i] = b
+            b = self.backlash[i] = play_step(commands[i], self.backlash[i], half)
             targets.append(b)
             inv_tau.append(self.inv_tau)
             scale.append(0.0 if self.cut else 1.0)
