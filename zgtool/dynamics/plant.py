@@ -15,6 +15,10 @@ Equations: the seed's body-axis Newton-Euler equations (Eqs. "linkin", "angkin")
 w q + g_x + F_x/m etc. with gravity g_b = R(q)^T [0, 0, g0] (equal to the seed's -g sin(theta),
 g sin(phi) cos(theta), g cos(phi) cos(theta)); p_dot = q r (Iyy - Izz)/Ixx + M_x/Ixx etc.;
 quaternion kinematics and flat-Earth position p_dot = R(q) v_b (seed "Physical modeling").
+The actuator states follow the first-order lag x_dot = (target - x) / tau of the servo model,
+``zgtool.models.servo`` (there discretised exactly, ``lag_step``), here integrated with the rigid
+body by the same Runge-Kutta step; the target is that model's play output, ``play_step``, applied
+by the simulator's servo chain (``zgtool.sim.actuators.ServoChain``).
 
 The physics is written once, as numba kernels over float arrays (``_*_k``); the Python functions
 below (``derivative``, ``forces_moments``, ``specific_force``, ``curve_lookup``) are thin
