@@ -135,8 +135,24 @@ class BasisModel:
         return out
 
 
+class _ScipyCurve:
+    """Evaluation shared by the scipy-backed families: ``_curve`` is the scipy object."""
+
+    @cached_property
+    def _dcurve(self):
+        return self._curve.derivative()
+
+    def __call__(self, x):
+        value = self._curve(np.asarray(x, dtype=float))
+        return float(value) if np.ndim(x) == 0 else value
+
+    def deriv(self, x):
+        value = self._dcurve(np.asarray(x, dtype=float))
+        return float(value) if np.ndim(x) == 0 else value
+
+
 @dataclass(frozen=True)
-class SplineModel:
+class SplineModel(_ScipyCurve):
     """Least-squares cubic B-spline (scipy BSpline with knots ``t`` and coefficients ``c``)."""
 
     t: tuple[float, ...]
@@ -152,29 +168,18 @@ class SplineModel:
         return len(self.c)
 
     @cached_property
-    def _spl(self):
+    def _curve(self):
         from scipy import interpolate   # scipy loads only for the spline kinds (vehicle load stays light)
 
         return interpolate.BSpline(np.asarray(self.t), np.asarray(self.c), self.k, extrapolate=True)
 
-    @cached_property
-    def _dspl(self):
-        return self._spl.derivative()
-
-    def __call__(self, x):
-        value = self._spl(np.asarray(x, dtype=float))
-        return float(value) if np.ndim(x) == 0 else value
-
-    def deriv(self, x):
-        value = self._dspl(np.asarray(x, dtype=float))
-        return float(value) if np.ndim(x) == 0 else value
 
     def to_dict(self) -> dict:
         return {"kind": "spline", "t": list(self.t), "c": list(self.c), "k": self.k}
 
 
 @dataclass(frozen=True)
-class PchipModel:
+class PchipModel(_ScipyCurve):
     """PCHIP through the knots ``(x_us, y)`` (binned means of the stand)."""
 
     x_us: tuple[float, ...]
@@ -187,22 +192,11 @@ class PchipModel:
         return len(self.y)
 
     @cached_property
-    def _pchip(self):
+    def _curve(self):
         from scipy import interpolate
 
         return interpolate.PchipInterpolator(np.asarray(self.x_us), np.asarray(self.y), extrapolate=True)
 
-    @cached_property
-    def _dpchip(self):
-        return self._pchip.derivative()
-
-    def __call__(self, x):
-        value = self._pchip(np.asarray(x, dtype=float))
-        return float(value) if np.ndim(x) == 0 else value
-
-    def deriv(self, x):
-        value = self._dpchip(np.asarray(x, dtype=float))
-        return float(value) if np.ndim(x) == 0 else value
 
     def to_dict(self) -> dict:
         return {"kind": "pchip", "x_us": list(self.x_us), "y": list(self.y)}
