@@ -85,7 +85,7 @@ def _import_in_subprocess(statement: str) -> list[str]:
 
 
 FIGURE_MODULES = ("zgtool.figures", "zgtool.sim.plot", "zgtool.sim.run", "zgtool.sim.montecarlo", "zgtool.report.plots",
-                  "zgtool.report.html", "zgtool.diagnose.plots", "zgtool.diagnose.html", "zgtool.sysid.servo_plot",
+                  "zgtool.report.html", "zgtool.diagnosis.plots", "zgtool.diagnosis.html", "zgtool.sysid.servo_plot",
                   "zgtool.sysid.thrust_plot", "zgtool.sizing.plot")
 
 
@@ -232,7 +232,7 @@ def test_monte_carlo_figure_shows_both_thresholds_outcomes_and_faults():
 
 
 def test_replay_and_diagnose_figures_have_units():
-    from zgtool.diagnose.plots import diagnose_figure, replay_figure
+    from zgtool.diagnosis.plots import diagnose_figure, replay_figure
 
     t = np.linspace(0, 10, 500)
     wave = np.sin(t)

@@ -6,7 +6,7 @@ import base64
 import html
 from pathlib import Path
 
-from zgtool.diagnose.plots import diagnose_figure
+from zgtool.diagnosis.plots import diagnose_figure
 from zgtool.figures import figure_png
 from zgtool.io.atomic import write_text
 
