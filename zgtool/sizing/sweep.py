@@ -145,6 +145,17 @@ class SizingReport:
             out["sweep"] = self.sweep.to_dict()
         return out
 
+    def to_pandas(self):
+        """The optimal trajectory as a table (t_s, altitude_m, speed_mps, thrust_n, phase)."""
+        return self.result.to_pandas()
+
+    def plot(self):
+        """The trajectory figure (altitude, speed, thrust; phases shaded) as a matplotlib Figure;
+        the sweep's figure is ``zgtool.sizing.plot.sweep_figure(report.sweep)``."""
+        from zgtool.sizing.plot import trajectory_figure
+
+        return trajectory_figure(self.result)
+
 
 def size(vehicle, *, sweep: str | None = None, step_s: float = 0.01) -> SizingReport:
     """Size the vehicle; with ``sweep`` (``NAME=LO:HI:N``) also run that trade study.
