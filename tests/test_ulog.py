@@ -16,7 +16,7 @@ from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
 from zgtool.io import FlightLog, read_log, write_log
 from zgtool.io.csvlog import read_csv_log, write_csv_log
-from zgtool.io.flightlog import ACC, GYRO, MODES, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL
+from zgtool.io.flightlog import ACC, GYRO, MODES, PAYLOAD_ACC, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL
 from zgtool.io.loginfo import convert_log
 from zgtool.io.ulog import nav_state_name, read_ulog, write_ulog
 
@@ -151,6 +151,7 @@ def _synthetic(rng: np.random.Generator, n: int = 600) -> FlightLog:
     ch.update({c: 3600.0 - 5.0 * k - 0.5 * (t - t[0]) for k, c in enumerate(ROTOR_RPM)})
     ch["battery_v"] = 50.4 - 0.01 * (t - t[0])
     ch["battery_v"][:7] = np.nan                                   # battery monitor not up yet
+    ch.update({c: ch[a] + 1e-4 * rng.standard_normal(n) for c, a in zip(PAYLOAD_ACC, ACC)})
     ch["nav_state"] = np.where(t < t[n // 2], 2.0, 14.0)          # POSCTL, then OFFBOARD
     ch["thrust_cmd_n"] = np.linspace(0.0, 88.29, n)                # an extra, no PX4 topic
     mode = np.array(["manual"] * (n // 4) + ["ascent"] * (n // 4) + ["microgravity"] * (n - 2 * (n // 4)), dtype=object)
@@ -184,7 +185,7 @@ def test_written_ulog_topics_and_standard_tools(tmp_path, rng):
     names = {d.name for d in u.data_list}
     assert names == {"sensor_combined", "vehicle_attitude", "vehicle_local_position", "actuator_outputs",
                      "battery_status", "vehicle_status", "zgtool_servo", "zgtool_rotor", "zgtool_mode",
-                     "zgtool_extra"}
+                     "zgtool_payload_accel", "zgtool_extra"}
     assert u.msg_info_dict["zgtool_mode_table"] == ",".join(MODES)
     lp = u.get_dataset("vehicle_local_position").data
     np.testing.assert_array_equal(lp["vz"], log["vel_d_mps"].astype(np.float32))

@@ -20,8 +20,10 @@ SERVO_CMD = tuple(f"servo_cmd_us_{i}" for i in range(1, 5))
 SERVO_POS = tuple(f"servo_pos_us_{i}" for i in range(1, 5))
 ROTOR_RPM = tuple(f"rotor_rpm_{i}" for i in range(1, 5))
 BATTERY = ("battery_v",)
+#: The payload-grade accelerometer (SPEC 3 [payload_accelerometer], 4.1), body FRD, optional.
+PAYLOAD_ACC = ("payload_acc_x_mps2", "payload_acc_y_mps2", "payload_acc_z_mps2")
 #: Every numeric channel SPEC section 4.1 names, in its column order.
-STANDARD_CHANNELS = ACC + GYRO + QUAT + POS + VEL + SERVO_CMD + SERVO_POS + BATTERY + ROTOR_RPM
+STANDARD_CHANNELS = ACC + GYRO + QUAT + POS + VEL + SERVO_CMD + SERVO_POS + BATTERY + ROTOR_RPM + PAYLOAD_ACC
 MODES = ("manual", "countdown", "ascent", "microgravity", "braking", "hold", "abort", "terminate")
 
 #: Channels each consumer needs (SPEC section 4.1, "required for").

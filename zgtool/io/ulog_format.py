@@ -1,8 +1,45 @@
 """The ULog format as zgtool writes and reads it: file constants, zgtool's own topics and info
-keys, and PX4's ``vehicle_status.nav_state`` table. One module, so the writer and the reader
-cannot drift apart (ULog format: https://docs.px4.io/main/en/dev_log/ulog_file_format.html)."""
+keys, PX4's ``vehicle_status`` tables, and the vehicle's parameters as ULog parameters. One module,
+so the writer and the reader cannot drift apart (ULog format:
+https://docs.px4.io/main/en/dev_log/ulog_file_format.html).
+
+What zgtool writes beyond the standard sensor/state topics (ulog_write.py's docstring has the rest):
+
+- ``vehicle_status`` (PX4 msg/vehicle_status.msg): ``nav_state`` and ``arming_state`` from the
+  zgtool mode, one message at the first sample and one at each mode change (PX4 logs it on change).
+  zgtool mode -> nav_state (MODE_NAV_STATE): manual -> 2 POSCTL (the pilot flies, holding
+  position), countdown / ascent / microgravity / braking -> 14 OFFBOARD (the flight computer
+  commands PX4; PX4 has no parabolic-flight mode), hold -> 4 AUTO_LOITER, abort -> 5 AUTO_RTL (back
+  over the launch point, then hold), terminate -> 13 TERMINATION. arming_state is 2 ARMED in every
+  phase (the rotors turn at constant speed for the whole log; PX4 stays armed through flight
+  termination). nav_state cannot tell the four OFFBOARD phases apart, so the exact mode travels in
+  ``zgtool_mode`` (index into the ``zgtool_mode_table`` info) and the reader takes it from there.
+- ``actuator_outputs`` 16 wide as PX4 writes it (NUM_ACTUATOR_OUTPUTS = 16): ``noutputs`` = 4,
+  output[0..3] the servo commands (us), output[4..15] zero.
+- The payload accelerometer (SPEC 3/4.1 ``payload_acc_*``) in topic ``zgtool_payload_accel``
+  (fields x, y, z: float32 m/s^2, body FRD, as in PX4's sensor_accel). Not a ``sensor_accel``
+  instance: in PX4 logs sensor_accel instances 1, 2 are redundant IMUs, and a reader that took an
+  instance for the payload sensor would mislabel every multi-IMU flight.
+- The vehicle (SPEC 3 TOML schema, a plain mapping ``{section: {key: value}}``, effects as
+  ``{"effects": {name: {key: value}}}``) as ULog parameters, named ``ZG_<SECTION>_<KEY>`` in upper
+  case with SECTION_CODES (``[airframe] mass_kg`` -> ``ZG_AF_MASS_KG``, list items get ``_1``,
+  ``_2``... : ``[rotor] spin`` -> ``ZG_ROT_SPIN_1``..``_4``, ``[effects.body_drag] x`` ->
+  ``ZG_EF_BODY_DRAG_X``). Floats are PX4 ``float`` (float32) parameters, integers and booleans
+  ``int32_t``. The info ``zgtool_vehicle`` (JSON) maps each name back to section, key and list
+  index, keeps the float64 value (float32 would move e.g. us_per_rad = 4444.444 by 2e-4) and the
+  string keys (file paths), which ULog parameters cannot hold. The reader returns the mapping
+  (FlightLog.meta["vehicle_params"]); zgtool.vehicle builds the vehicle from it.
+"""
 
 from __future__ import annotations
+
+import json
+import math
+from typing import Mapping
+
+import numpy as np
+
+from zgtool.errors import ZgtoolError
 
 MAGIC = b"ULog\x01\x12\x35"
 VERSION = 1
@@ -13,7 +50,10 @@ NAV_STATE = "nav_state"
 INFO_ORIGIN = "zgtool_t_origin_us"      # absolute timestamp (us) of t_s = 0
 INFO_CHANNELS = "zgtool_channels"       # comma-separated channels actually written
 INFO_MODE_TABLE = "zgtool_mode_table"   # comma-separated mode names, index = zgtool_mode.mode
+INFO_VEHICLE = "zgtool_vehicle"         # JSON: parameter name -> (section, key, index, kind, float64 value)
 MODE_TOPIC, SERVO_TOPIC, ROTOR_TOPIC, EXTRA_TOPIC = "zgtool_mode", "zgtool_servo", "zgtool_rotor", "zgtool_extra"
+PAYLOAD_TOPIC = "zgtool_payload_accel"  # payload accelerometer x, y, z (see the module docstring)
+ACTUATOR_OUTPUTS_WIDTH = 16             # PX4 actuator_outputs.msg: float32[16] output
 LOG_LEVEL_INFO = ord("6")               # ULog 'L' levels are ASCII '0'..'7' (syslog)
 
 
@@ -43,3 +83,112 @@ def nav_state_name(value: int, release: int | None = None) -> tuple[str, str | N
     if 23 <= value <= 30:
         return f"EXTERNAL{value - 22}", None
     return NAV_STATES.get(value, (f"UNKNOWN_{value}", None))
+
+
+#: zgtool mode -> PX4 nav_state written to vehicle_status (the module docstring says why).
+MODE_NAV_STATE = {"manual": 2, "countdown": 14, "ascent": 14, "microgravity": 14, "braking": 14,
+                  "hold": 4, "abort": 5, "terminate": 13}
+#: PX4 vehicle_status.arming_state: 1 STANDBY (DISARMED from 1.14), 2 ARMED in every release.
+ARMING_STATE_ARMED = 2
+
+#: Vehicle sections (SPEC 3) -> the short code in parameter names; other sections: upper case.
+SECTION_CODES = {"airframe": "AF", "rotor": "ROT", "servo": "SRV", "thrust_curve": "TC", "imu": "IMU",
+                 "payload_accelerometer": "PAY", "mission": "MIS", "geofence": "GF", "effects": "EF"}
+PARAM_PREFIX = "ZG_"
+_INT32 = 2 ** 31
+
+
+def param_name(section: str, key: str, index: int | None = None) -> str:
+    """ULog parameter name of ``[section] key`` (item ``index`` of a list), e.g. ZG_AF_MASS_KG."""
+    parts = [SECTION_CODES.get(p, p.upper()) if i == 0 else p.upper() for i, p in enumerate(section.split("."))]
+    name = PARAM_PREFIX + "_".join([*parts, key.upper()])
+    return name if index is None else f"{name}_{index + 1}"
+
+
+def _leaves(mapping: Mapping, prefix: str = ""):
+    """(section path, key, value) of every leaf; nested tables (effects.NAME) become dotted paths."""
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            yield from _leaves(value, f"{prefix}.{key}" if prefix else str(key))
+        elif prefix:
+            yield prefix, str(key), value
+
+
+def _param(section: str, key: str, index, value) -> tuple[str, str, int | float, list]:
+    """(name, ULog type, value, table row) of one numeric item; refuse what a parameter cannot hold."""
+    where = f"vehicle [{section}] {key}"
+    if isinstance(value, bool):
+        kind, ctype, stored = "bool", "int32_t", int(value)
+    elif isinstance(value, int):
+        if not -_INT32 <= value < _INT32:
+            raise ZgtoolError(f"{where}: {value} does not fit a ULog int32 parameter")
+        kind, ctype, stored = "int", "int32_t", value
+    elif isinstance(value, float):
+        if not math.isfinite(value):
+            raise ZgtoolError(f"{where}: {value} is not finite")
+        kind, ctype, stored = "float", "float", value
+    else:
+        raise ZgtoolError(f"{where}: {type(value).__name__} cannot be a ULog parameter")
+    name = param_name(section, key, index)
+    return name, ctype, stored, [name, section, key, index, kind, stored]
+
+
+def encode_vehicle_params(mapping: Mapping) -> tuple[list[tuple[str, str, int | float]], str]:
+    """The vehicle mapping as ULog parameters ``(name, type, value)`` and the INFO_VEHICLE JSON."""
+    params, rows, strings, seen = [], [], [], set()
+    for section, key, value in _leaves(mapping):
+        if value is None:
+            continue
+        if isinstance(value, (str, bytes)) or hasattr(value, "__fspath__"):
+            strings.append([section, key, str(value)])
+            continue
+        items = list(enumerate(value)) if isinstance(value, (list, tuple)) else [(None, value)]
+        for index, item in items:
+            name, ctype, stored, row = _param(section, key, index, item)
+            if name in seen:
+                raise ZgtoolError(f"vehicle [{section}] {key}: parameter name {name} is used twice")
+            seen.add(name)
+            params.append((name, ctype, stored))
+            rows.append(row)
+    return params, json.dumps({"params": rows, "strings": strings}, separators=(",", ":"))
+
+
+def decode_vehicle_params(params: Mapping, table_json) -> tuple[dict, list[str]]:
+    """The vehicle mapping back from ULog parameters and the INFO_VEHICLE table, and notes on
+    anything that did not match (a parameter missing or changed from the table's value)."""
+    try:
+        table = json.loads(table_json)
+        rows, strings = table["params"], table["strings"]
+        out, notes, lists = {}, [], {}
+        for name, section, key, index, kind, exact in rows:
+            if name not in params:
+                notes.append(f"vehicle parameter {name} listed but not in the log")
+                continue
+            value = _decoded(params[name], kind, exact)
+            if index is None:
+                _table(out, section)[key] = value
+            else:
+                lists.setdefault((section, key), {})[int(index)] = value
+        for (section, key), items in lists.items():
+            _table(out, section)[key] = [items[i] for i in sorted(items)]
+        for section, key, value in strings:
+            _table(out, section)[key] = str(value)
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise ZgtoolError(f"info '{INFO_VEHICLE}': not a zgtool vehicle table ({type(exc).__name__})") from None
+    return out, notes
+
+
+def _decoded(stored, kind: str, exact):
+    """A parameter's value as the schema type; the table's float64 when it is the same float32."""
+    if kind == "bool":
+        return bool(stored)
+    if kind == "int":
+        return int(stored)
+    exact = float(exact)
+    return exact if np.float32(exact) == np.float32(stored) else float(stored)
+
+
+def _table(out: dict, section: str) -> dict:
+    for part in str(section).split("."):
+        out = out.setdefault(part, {})
+    return out

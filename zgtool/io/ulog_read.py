@@ -16,23 +16,37 @@ the logs confirm), kept as ``acc_bc_*``; vehicle_angular_velocity.xyz is the bia
 rate, rad/s, kept as ``gyro_bc_*``; vehicle_attitude.q is [w, x, y, z] rotating FRD body vectors
 into NED; vehicle_local_position x/y/z, vx/vy/vz are NED (origin: the estimator's local origin)
 and samples its *_valid flags mark invalid are NaN; actuator_outputs.output[i] is the PWM (us)
-of output i+1 (quad-X motor i+1).
+of output i+1 (quad-X motor i+1); messages with ``noutputs = 0`` claim no valid output and are
+skipped (counted in meta["actuator_outputs_skipped"], with the values they carry, and said in
+meta["reader_notes"]); zgtool_payload_accel x/y/z is the payload accelerometer (ulog_format.py).
+Float fields that read +-inf are not measurements: they become NaN (counted in
+meta["nonfinite_values"]).
+
+Corrupt files: pyulog 1.3 recovers from most damage but loops forever when a damaged message
+header in the definitions section declares more bytes than the file still holds (it seeks back
+past its own start) and recurses without end on a format that contains itself. ``_guard`` walks
+the definitions section first exactly as pyulog will (message positions only, a linear scan) and
+checks the formats' nesting, so such files are refused in one line instead of hanging; whatever
+pyulog then raises on a damaged file is a refusal too. The vehicle's ZG_* parameters come back as
+meta["vehicle_params"] (``vehicle_params_from_ulog`` reads only the file's definitions).
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import mmap
 import struct
 from pathlib import Path
 
 import numpy as np
 
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, POS, QUAT, ROTOR_RPM, SERVO_CMD,
+from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, PAYLOAD_ACC, POS, QUAT, ROTOR_RPM, SERVO_CMD,
                                  SERVO_POS, STANDARD_CHANNELS, VEL, FlightLog)
 from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
-                                    MODE_TOPIC, NAV_STATE, ROTOR_TOPIC, SERVO_TOPIC, nav_state_name)
+                                    INFO_VEHICLE, MAGIC, MODE_TOPIC, NAV_STATE, PAYLOAD_TOPIC, ROTOR_TOPIC, SERVO_TOPIC,
+                                    decode_vehicle_params, nav_state_name)
 
 
 def _arr(name: str, n: int) -> tuple[str, ...]:
@@ -57,21 +71,40 @@ MAPS = (
     ("gyro_bc", "vehicle_angular_velocity", _arr("xyz", 3), GYRO_BC, "state", None),
     ("servo_pos", SERVO_TOPIC, _arr("position_us", 4), SERVO_POS, "state", None),
     ("rotor_rpm", ROTOR_TOPIC, _arr("rpm", 4), ROTOR_RPM, "state", None),
+    ("payload_acc", PAYLOAD_TOPIC, ("x", "y", "z"), PAYLOAD_ACC, "state", None),
 )
 TOPICS = sorted({t for t, _ in ACC_SOURCES + GYRO_SOURCES} | {m[1] for m in MAPS} | {MODE_TOPIC, EXTRA_TOPIC})
+
+#: pyulog 1.3's definitions loop (ULog._read_file_definitions): message types it parses there,
+#: types that end the section, and its test for a damaged header (_check_packet_corruption).
+_DEFINITION_TYPES = frozenset(b"IMFPQB")
+_DATA_START_TYPES = frozenset(b"ALC")
+_PYULOG_MAX_SANE_SIZE = 10000
+_BASIC_TYPES = frozenset(("int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t", "uint32_t", "int64_t",
+                          "uint64_t", "float", "double", "bool", "char"))
+#: Bounds on a format's nesting depth and flattened field count; PX4's largest messages flatten to
+#: a few hundred fields, three levels deep.
+_MAX_FORMAT_DEPTH, _MAX_FORMAT_FIELDS = 32, 100_000
+#: A time base that loses more than this share of its samples to non-increasing stamps is corrupt.
+_MAX_DROPPED_SHARE = 0.5
+
 
 def read_ulog(path) -> FlightLog:
     """Read a PX4 ULog into a FlightLog (SPEC 4.1 channel names); refuse it without an accelerometer."""
     path = Path(path)
     ulog, parser_output = _parse(path)
-    topics = {d.name: d for d in ulog.data_list if d.multi_id == 0 and len(d.data["timestamp"])}
+    topics = {d.name: d for d in ulog.data_list
+              if d.multi_id == 0 and "timestamp" in d.data and len(d.data["timestamp"])}
     acc_topic, acc_fields = _pick_accel(topics, path)
-    t_us, keep = _clean_times(topics[acc_topic].data["timestamp"])
+    t_us, keep = _clean_times(topics[acc_topic].data["timestamp"], acc_topic, path)
     info = ulog.msg_info_dict
     keep_empty = INFO_CHANNELS in info      # zgtool wrote it: an all-NaN channel was a channel
-    origin = int(info[INFO_ORIGIN]) if INFO_ORIGIN in info else int(t_us[0])
+    origin = _origin(info, int(t_us[0]), path)
     t_s = (t_us - origin) / 1e6
-    channels = {c: np.asarray(topics[acc_topic].data[f], float)[keep] for c, f in zip(ACC, acc_fields)}
+    channels = {c: _floats(topics[acc_topic].data[f])[keep] for c, f in zip(ACC, acc_fields)}
+    if not any(np.isfinite(v).any() for v in channels.values()):
+        raise ZgtoolError(f"{path}: field '{ACC[0]}': no finite accelerometer value in {acc_topic} "
+                          f"({t_us.size} samples)")
     used, source = {"acc": acc_topic}, dict.fromkeys(ACC, acc_topic)
     for topic, fields in GYRO_SOURCES:
         if topic in topics and set(fields) <= set(topics[topic].data):
@@ -79,6 +112,7 @@ def read_ulog(path) -> FlightLog:
             _add(channels, source, {}, topic, GYRO, _resample(topics[topic], fields, None, "state", t_s, origin),
                  keep_empty)
             break
+    skipped = _skip_unset_outputs(topics)
     dropped = _map_topics(topics, t_s, origin, keep_empty, channels, source, used)
     if INFO_CHANNELS in info:       # a zgtool file: NaN fillers of absent channels are not channels
         listed = set(filter(None, str(info[INFO_CHANNELS]).split(",")))
@@ -89,7 +123,98 @@ def read_ulog(path) -> FlightLog:
     meta = _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output)
     meta["channel_topics"] = {k: v for k, v in source.items() if k in channels}
     meta["acc_samples_dropped_nonincreasing"] = int((~keep).sum())
+    meta["nonfinite_values"] = _inf_to_nan(channels)
+    meta.update(_vehicle_meta(ulog, path))
+    meta["actuator_outputs_skipped"] = skipped
+    meta["reader_notes"] = _notes(skipped, meta)
     return FlightLog(t_s, channels, mode, source=str(path), meta=meta)
+
+
+def vehicle_params_from_ulog(path) -> dict | None:
+    """The vehicle mapping (SPEC 3 TOML schema) a zgtool ULog carries as ZG_* parameters, or
+    None; reads only the file's definitions section."""
+    path = Path(path)
+    ulog, _ = _parse(path, header_only=True)
+    return _vehicle_meta(ulog, path)["vehicle_params"]
+
+
+def _vehicle_meta(ulog, path: Path) -> dict:
+    table = ulog.msg_info_dict.get(INFO_VEHICLE)
+    if table is None:
+        return {"vehicle_params": None, "vehicle_param_notes": []}
+    try:
+        mapping, notes = decode_vehicle_params(ulog.initial_parameters, table)
+    except ZgtoolError as exc:
+        raise ZgtoolError(f"{path}: {exc}") from None
+    return {"vehicle_params": mapping, "vehicle_param_notes": notes}
+
+
+def _notes(skipped: dict | None, meta: dict) -> list[str]:
+    """One-line notes for ``log info`` on what the reader left out or changed."""
+    notes = list(meta.get("vehicle_param_notes", []))
+    if skipped:
+        lo, hi = skipped["carried_us"]
+        notes.append(f"actuator_outputs: {skipped['messages']} of {skipped['of']} messages skipped: they say "
+                     f"noutputs = 0 (no valid output)" + (f" yet carry {lo:g}..{hi:g} us on outputs 1-4"
+                                                          if lo is not None else ""))
+    if meta["nonfinite_values"]:
+        notes.append(f"{sum(meta['nonfinite_values'].values())} +-inf values read as NaN "
+                     f"({', '.join(meta['nonfinite_values'])})")
+    return notes
+
+
+def _origin(info, first_us: int, path: Path) -> int:
+    """t_s = 0 in microseconds: zgtool's stored origin when present, else the first sample."""
+    if INFO_ORIGIN not in info:
+        return first_us
+    value = info[INFO_ORIGIN]
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) < 2 ** 62:
+        raise ZgtoolError(f"{path}: field '{INFO_ORIGIN}': {str(value)[:40]!r} is not a timestamp in us")
+    return int(value)
+
+
+def _floats(raw) -> np.ndarray:
+    return np.asarray(raw, dtype=float)
+
+
+def _inf_to_nan(channels: dict) -> dict:
+    """+-inf in a float field is no measurement: NaN, counted per channel."""
+    counts = {}
+    for name, col in channels.items():
+        inf = np.isinf(col)
+        if inf.any():
+            channels[name] = np.where(inf, np.nan, col)
+            counts[name] = int(inf.sum())
+    return counts
+
+
+def _skip_unset_outputs(topics: dict) -> dict | None:
+    """Drop the actuator_outputs messages that say noutputs = 0 (PX4: "valid outputs"); some PX4
+    1.12 logs interleave them, carrying values, with another publisher's messages on one instance."""
+    ds = topics.get("actuator_outputs")
+    if ds is None or "noutputs" not in ds.data:
+        return None
+    unset = np.asarray(ds.data["noutputs"]) == 0
+    if not unset.any():
+        return None
+    fields = [f for f in _arr("output", 4) if f in ds.data]
+    carried = np.column_stack([_floats(ds.data[f])[unset] for f in fields]) if fields else np.empty((0, 0))
+    carried = carried[np.isfinite(carried) & (carried != 0)]
+    report = {"messages": int(unset.sum()), "of": int(unset.size), "reason": "noutputs = 0",
+              "carried_us": [float(carried.min()), float(carried.max())] if carried.size else [None, None]}
+    if unset.all():
+        del topics["actuator_outputs"]
+    else:
+        topics["actuator_outputs"] = _Subset(ds, ~unset)
+    return report
+
+
+class _Subset:
+    """A pyulog dataset restricted to some of its messages (same name, instance and fields)."""
+
+    def __init__(self, dataset, keep: np.ndarray):
+        self.name, self.multi_id = dataset.name, dataset.multi_id
+        self.data = {k: np.asarray(v)[keep] for k, v in dataset.data.items()}
 
 
 def _map_topics(topics, t_s, origin: int, keep_empty: bool, channels: dict, source: dict, used: dict) -> dict:
@@ -128,21 +253,104 @@ def _add(channels: dict, source: dict, dropped: dict, topic: str, names, values:
             dropped[name] = (why or {}).get(name, f"{topic}: no valid sample within the accelerometer's span")
 
 
-def _parse(path: Path):
+def _parse(path: Path, header_only: bool = False):
     from pyulog import ULog
     from pyulog.core import ULogException
 
     if not path.is_file():
         raise ZgtoolError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
+    _guard(path)
     out = io.StringIO()
     try:
         with contextlib.redirect_stdout(out):   # pyulog prints its corruption notes
-            ulog = ULog(str(path), TOPICS)
+            ulog = ULog(str(path), None if header_only else TOPICS, parse_header_only=header_only)
     except ULogException as exc:
         raise ZgtoolError(f"{path}: not a readable ULog file: {exc}") from None
-    except (OSError, ValueError, struct.error, IndexError, KeyError, OverflowError) as exc:
-        raise ZgtoolError(f"{path}: not a readable ULog file ({type(exc).__name__}: {exc})") from None
+    except MemoryError:
+        raise ZgtoolError(f"{path}: not a readable ULog file (its messages do not fit in memory)") from None
+    except Exception as exc:    # noqa: BLE001 -- any failure of the parser on a damaged file is a refusal
+        raise ZgtoolError(f"{path}: not a readable ULog file ({type(exc).__name__}: {str(exc)[:80]})") from None
     return ulog, out.getvalue().strip()
+
+
+def _guard(path: Path) -> None:
+    """Refuse the files on which pyulog would not terminate (module docstring)."""
+    with open(path, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            return                      # pyulog refuses it itself: not a ULog header
+        size = fh.seek(0, 2)
+        if size < 16:
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            formats = _walk_definitions(buf, size, path)
+    depth_of = {}
+    for name in formats:
+        _flat_fields(name, formats, depth_of, (), path)
+
+
+def _walk_definitions(buf, size: int, path: Path) -> dict:
+    """Walk the definitions section as pyulog does; return its formats {name: [(type, count)]}."""
+    pos, seen, formats = 16, set(), {}
+    while size - pos >= 3:
+        if pos in seen:
+            raise ZgtoolError(f"{path}: not a readable ULog file: a damaged message header declares more bytes "
+                              f"than the file holds, and pyulog would loop back to byte {pos} forever")
+        seen.add(pos)
+        msg_size, msg_type = struct.unpack_from("<HB", buf, pos)
+        end = min(pos + 3 + msg_size, size)
+        if msg_type in _DATA_START_TYPES:
+            break
+        if msg_type == ord("F"):
+            formats.update(_format(bytes(buf[pos + 3:end])))
+        if msg_type not in _DEFINITION_TYPES and (msg_type == 0 or msg_size == 0 or msg_size > _PYULOG_MAX_SANE_SIZE):
+            if end - 2 - msg_size < 0:  # pyulog would seek before the start of the file
+                raise ZgtoolError(f"{path}: not a readable ULog file: the message header at byte {pos} "
+                                  f"declares {msg_size} bytes, more than the file holds")
+            pos = end - 2 - msg_size    # pyulog steps back to retry one byte further on
+        else:
+            pos = end
+    return formats
+
+
+def _format(data: bytes) -> dict:
+    """One 'F' message as pyulog reads it ("name:type[n] field;..."); {} where pyulog drops it."""
+    parts = data.decode("utf-8", "ignore").split(":")
+    if len(parts) < 2:
+        return {}
+    fields = []
+    for item in filter(None, parts[1].split(";")):
+        words = item.split(" ")
+        if len(words) < 2:
+            return {}
+        ctype, _, rest = words[0].partition("[")
+        try:
+            count = int(rest[:rest.find("]")]) if rest else 0
+        except ValueError:
+            return {}
+        if not 0 <= count <= 0xFFFF:
+            return {}
+        fields.append((ctype, max(count, 1)))
+    return {parts[0]: fields}
+
+
+def _flat_fields(name: str, formats: dict, memo: dict, stack: tuple, path: Path) -> int:
+    """Fields of format ``name`` once nested types are flattened (pyulog flattens them recursively);
+    refuse a format that contains itself, nests too deep or flattens to too many fields."""
+    if name in memo:
+        return memo[name]
+    if name in stack or len(stack) > _MAX_FORMAT_DEPTH:
+        raise ZgtoolError(f"{path}: not a readable ULog file: format '{(stack or (name,))[0][:40]}' contains "
+                          f"itself or nests deeper than {_MAX_FORMAT_DEPTH} levels")
+    total = 0
+    for ctype, count in formats[name]:
+        inner = 1 if ctype in _BASIC_TYPES or ctype not in formats else \
+            _flat_fields(ctype, formats, memo, (*stack, name), path)
+        total += count * inner
+        if total > _MAX_FORMAT_FIELDS:
+            raise ZgtoolError(f"{path}: not a readable ULog file: format '{name[:40]}' flattens to more "
+                              f"than {_MAX_FORMAT_FIELDS} fields")
+    memo[name] = total
+    return total
 
 
 def _pick_accel(topics, path: Path) -> tuple[str, tuple[str, ...]]:
@@ -156,20 +364,42 @@ def _pick_accel(topics, path: Path) -> tuple[str, tuple[str, ...]]:
     return max(found, key=lambda tf: len(topics[tf[0]].data["timestamp"]))
 
 
-def _clean_times(raw) -> tuple[np.ndarray, np.ndarray]:
-    """int64 timestamps and the mask of samples kept (each strictly later than all before it)."""
-    t = np.asarray(raw).astype(np.int64)
-    keep = np.ones(t.size, bool)
-    keep[1:] = t[1:] > np.maximum.accumulate(t)[:-1]
+def _stamps(raw) -> np.ndarray:
+    """Timestamps as int64 us; a value no uint64 clock reaches in 146 000 years (>= 2**62, a
+    damaged high byte) or a non-integer one is -1 (never kept)."""
+    raw = np.asarray(raw)
+    if raw.dtype.kind not in "iu":
+        return np.full(raw.size, -1, dtype=np.int64)
+    big = raw.astype(np.uint64) >= np.uint64(2 ** 62) if raw.dtype.kind == "u" else (raw < 0) | (raw >= 2 ** 62)
+    return np.where(big, -1, raw.astype(np.int64, casting="unsafe"))
+
+
+def _clean_times(raw, topic: str, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """int64 timestamps of the time base and the mask of samples kept: an isolated stamp later than
+    its successor (a damaged byte) is dropped, then every sample not later than all before it."""
+    t = _stamps(raw)
+    keep = t >= 0
+    spike = np.zeros(t.size, bool)
+    spike[1:-1] = (t[1:-1] > t[2:]) & (t[:-2] < t[2:])
+    keep &= ~spike
+    idx = np.flatnonzero(keep)
+    later = np.ones(idx.size, bool)
+    later[1:] = t[idx[1:]] > np.maximum.accumulate(t[idx])[:-1]
+    keep[idx[~later]] = False
+    kept = int(keep.sum())
+    if kept < 2 or kept < (1 - _MAX_DROPPED_SHARE) * t.size:
+        raise ZgtoolError(f"{path}: field 'timestamp': {t.size - kept} of {t.size} {topic} samples have a "
+                          f"timestamp that is not increasing; the time base is unusable")
     return t[keep], keep
 
 
 def _topic_times(dataset, origin: int) -> tuple[np.ndarray, np.ndarray]:
     """Seconds since ``origin`` of a topic's messages (sorted, duplicates dropped) and their order."""
-    t = np.asarray(dataset.data["timestamp"]).astype(np.int64)
+    t = _stamps(dataset.data["timestamp"])
     order = np.argsort(t, kind="stable")
+    order = order[t[order] >= 0]
     t_sorted = t[order]
-    first = np.ones(t.size, bool)
+    first = np.ones(t_sorted.size, bool)
     first[1:] = np.diff(t_sorted) > 0
     return (t_sorted[first] - origin) / 1e6, order[first]
 
@@ -177,6 +407,8 @@ def _topic_times(dataset, origin: int) -> tuple[np.ndarray, np.ndarray]:
 def _resample(dataset, fields, valid, kind: str, t_s, origin: int) -> np.ndarray:
     """Topic fields on the time base, (N, k); NaN where the topic does not cover a sample."""
     tt, order = _topic_times(dataset, origin)
+    if tt.size == 0:
+        return np.full((t_s.size, len(fields)), np.nan)
     data = dataset.data
     v = np.column_stack([np.asarray(data[f], float)[order] for f in fields])
     if valid is not None:
@@ -239,10 +471,11 @@ def _zoh(tt, v, t, hold_s: float) -> np.ndarray:
 
 def _mode(topics, info, nav_state, t_s, origin: int, path: Path):
     """Mode per sample from zgtool_mode (exact) or mapped from nav_state; None when incomplete."""
-    if MODE_TOPIC in topics:
-        table = str(info.get(INFO_MODE_TABLE, ",".join(MODES))).split(",")
+    if MODE_TOPIC in topics and "mode" in topics[MODE_TOPIC].data:
+        table = _mode_table(info, path)
         codes = _resample(topics[MODE_TOPIC], ("mode",), None, "event", t_s, origin)[:, 0]
-        bad = np.flatnonzero(~np.isfinite(codes) | (codes >= len(table)))
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(~np.isfinite(codes) | (codes >= len(table)) | (codes < 0) | (codes % 1 != 0))
         if bad.size:
             raise ZgtoolError(f"{path}: field '{MODE_TOPIC}.mode', row {bad[0] + 1}: no mode "
                               f"(code {codes[bad[0]]}, table {','.join(table)})")
@@ -251,7 +484,7 @@ def _mode(topics, info, nav_state, t_s, origin: int, path: Path):
         return None, "no vehicle_status"
     if not np.isfinite(nav_state).all():
         return None, "vehicle_status starts after the first accelerometer sample"
-    release = info.get("ver_sw_release")
+    release = _release(info)
     names = {int(v): nav_state_name(int(v), release) for v in np.unique(nav_state)}
     unmapped = [f"{v} ({n})" for v, (n, m) in names.items() if m is None]
     if unmapped:
@@ -259,18 +492,35 @@ def _mode(topics, info, nav_state, t_s, origin: int, path: Path):
     return np.array([names[int(v)][1] for v in nav_state], dtype=object), "mapped from vehicle_status.nav_state"
 
 
+def _mode_table(info, path: Path) -> list[str]:
+    """The mode names of zgtool_mode's codes; refuse names zgtool does not know."""
+    table = str(info.get(INFO_MODE_TABLE, ",".join(MODES))).split(",")
+    unknown = [m for m in table if m not in MODES]
+    if unknown:
+        raise ZgtoolError(f"{path}: field '{INFO_MODE_TABLE}': unknown mode {unknown[0][:40]!r} "
+                          f"(known: {', '.join(MODES)})")
+    return table
+
+
+def _release(info) -> int | None:
+    """PX4's ver_sw_release word, when the file carries it as an integer."""
+    value = info.get("ver_sw_release")
+    return int(value) if isinstance(value, (int, np.integer)) and not isinstance(value, bool) else None
+
+
 def _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output) -> dict:
     info = ulog.msg_info_dict
     rates, spans = {}, {}
     for topic in sorted(set(used.values())):
-        t = np.sort(np.asarray(topics[topic].data["timestamp"]).astype(np.int64))
+        t = np.sort(_stamps(topics[topic].data["timestamp"]))
+        t = t[t >= 0]
         gap = float(np.median(np.diff(t))) if t.size > 1 else 0.0
         rates[topic] = 1e6 / gap if gap > 0 else None
         spans[topic] = [float((t[0] - origin) / 1e6), float((t[-1] - origin) / 1e6)]
     nav = {}
     if NAV_STATE in channels:
         for v in np.unique(channels[NAV_STATE][np.isfinite(channels[NAV_STATE])]):
-            nav[int(v)] = nav_state_name(int(v), info.get("ver_sw_release"))[0]
+            nav[int(v)] = nav_state_name(int(v), _release(info))[0]
     return {
         "format": "ulog", "t_origin_us": origin, "first_sample_timestamp_us": int(t_us[0]),
         "topics_used": dict(used), "topic_rates_hz": rates, "topic_spans_s": spans,

@@ -8,12 +8,16 @@ add-logged subscription (multi_id, msg_id, name), then the data section with 'L'
 and 'D' data messages (msg_id + the packed fields, first field ``uint64_t timestamp``).
 
 Standard channels go to the PX4 topics PX4's own tools know (sensor_combined, vehicle_attitude,
-vehicle_local_position, actuator_outputs, battery_status, vehicle_status, vehicle_acceleration,
+vehicle_local_position, actuator_outputs 16 wide, battery_status, vehicle_status, vehicle_acceleration,
 vehicle_angular_velocity), with PX4 field names and float32 values as PX4 logs them. Channels
-with no PX4 topic go to ``zgtool_*`` topics. Every topic gets one message per FlightLog sample
-(same timestamp), so reading back needs no resampling and returns the written values exactly:
-float32 channels to float32 precision (relative 2**-24), ``zgtool_extra`` channels exactly
-(float64), t_s to 0.5 us (timestamps are integer microseconds).
+with no PX4 topic go to ``zgtool_*`` topics (the payload accelerometer to zgtool_payload_accel).
+Every topic gets one message per FlightLog sample (same timestamp), so reading back needs no
+resampling and returns the written values exactly: float32 channels to float32 precision
+(relative 2**-24), ``zgtool_extra`` channels exactly (float64), t_s to 0.5 us (timestamps are
+integer microseconds). vehicle_status is the exception: one message per mode change (or per valid
+nav_state sample of a log that carries PX4's own nav_state). zgtool's mode -> nav_state /
+arming_state mapping and the vehicle parameters (``ZG_*`` ULog parameters, from
+``vehicle_params`` or the log's ``meta["vehicle_params"]``) are documented in ulog_format.py.
 """
 
 from __future__ import annotations
@@ -27,10 +31,11 @@ import numpy as np
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import atomic_path
-from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
-                                    LOG_LEVEL_INFO, MAGIC, MODE_TOPIC, NAV_STATE, ROTOR_TOPIC, SERVO_TOPIC,
-                                    VERSION)
-from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, POS, QUAT, ROTOR_RPM, SERVO_CMD,
+from zgtool.io.ulog_format import (ACC_BC, ACTUATOR_OUTPUTS_WIDTH, ARMING_STATE_ARMED, EXTRA_TOPIC, GYRO_BC,
+                                    INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN, INFO_VEHICLE, LOG_LEVEL_INFO,
+                                    MAGIC, MODE_NAV_STATE, MODE_TOPIC, NAV_STATE, PAYLOAD_TOPIC, ROTOR_TOPIC,
+                                    SERVO_TOPIC, VERSION, encode_vehicle_params)
+from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, PAYLOAD_ACC, POS, QUAT, ROTOR_RPM, SERVO_CMD,
                                  SERVO_POS, VEL, FlightLog)
 
 
@@ -61,9 +66,14 @@ class _Topic:
     rows: np.ndarray | None = None   # sample indices that get a message; None: every sample
 
 
-def write_ulog(log: FlightLog, path) -> None:
-    """Write ``log`` as a ULog v1 file at ``path`` (whole or nothing)."""
+def write_ulog(log: FlightLog, path, vehicle_params=None) -> None:
+    """Write ``log`` as a ULog v1 file at ``path`` (whole or nothing). ``vehicle_params`` (default
+    ``log.meta["vehicle_params"]``): the vehicle as a SPEC 3 TOML-schema mapping, written as ULog
+    parameters (ulog_format.py)."""
     path = Path(path)
+    if vehicle_params is None:
+        vehicle_params = log.meta.get("vehicle_params")
+    params, vehicle_table = encode_vehicle_params(vehicle_params) if vehicle_params else ([], None)
     if log.missing(ACC):
         raise ZgtoolError(f"{path}: field '{log.missing(ACC)[0]}': a ULog needs the accelerometer "
                           f"channels {', '.join(ACC)} (they are its time base)")
@@ -73,11 +83,17 @@ def write_ulog(log: FlightLog, path) -> None:
     infos = [("sys_name", "zgtool"), ("zgtool_source", str(log.source)), (INFO_CHANNELS, ",".join(written))]
     if mode_table:
         infos.append((INFO_MODE_TABLE, mode_table))
+    if vehicle_table is not None:
+        if len(vehicle_table.encode()) > 60000:
+            raise ZgtoolError(f"{path}: the vehicle's parameter table ({len(vehicle_table)} bytes) does not "
+                              f"fit one ULog info message")
+        infos.append((INFO_VEHICLE, vehicle_table))
     blob = b"".join([
         MAGIC + bytes([VERSION]) + struct.pack("<Q", int(stamps[0])),
         _msg("B", bytes(16) + struct.pack("<3Q", 0, 0, 0)),      # no compat/incompat flags, nothing appended
         *(_info_str(k, v) for k, v in infos),
         _msg("I", _info_key("uint64_t", INFO_ORIGIN) + struct.pack("<Q", origin)),
+        *(_param_msg(*p) for p in params),
         *(_msg("F", f"{t.name}:uint64_t timestamp;{''.join(f.decl + ';' for f in t.fields)}".encode())
           for t in topics),
         *(_msg("A", struct.pack("<BH", 0, i) + t.name.encode()) for i, t in enumerate(topics)),
@@ -155,14 +171,17 @@ def _topics(log: FlightLog, stamps: np.ndarray, path: Path) -> tuple[list[_Topic
     simple = [("actuator_outputs", SERVO_CMD, "output"), ("battery_status", BATTERY, "voltage_v"),
               ("vehicle_acceleration", ACC_BC, "xyz"), ("vehicle_angular_velocity", GYRO_BC, "xyz"),
               (SERVO_TOPIC, SERVO_POS, "position_us"), (ROTOR_TOPIC, ROTOR_RPM, "rpm")]
+    topics += _payload_topic(log, path)
+    written += _present(log, PAYLOAD_ACC)
     for topic, names, field in simple:
         if not _present(log, names):
             continue
         values = _f32(log, names, path)
         head = ()
-        if topic == "actuator_outputs":     # PX4: "uint32 noutputs # valid outputs"
+        if topic == "actuator_outputs":     # PX4: "uint32 noutputs # valid outputs", float32[16] output
             head = (_Field("uint32_t", "noutputs", np.full(n, len(names), np.uint32)),)
-        body = _Field("float", field, values if len(names) > 1 else values[:, 0])
+            values = np.hstack([values, np.zeros((n, ACTUATOR_OUTPUTS_WIDTH - len(names)), np.float32)])
+        body = _Field("float", field, values if values.shape[1] > 1 else values[:, 0])
         topics.append(_Topic(topic, head + (body,)))
         written += _present(log, names)
     topics += _status_and_mode(log, path)
@@ -174,8 +193,39 @@ def _topics(log: FlightLog, stamps: np.ndarray, path: Path) -> tuple[list[_Topic
     return topics, written
 
 
+def _payload_topic(log: FlightLog, path: Path) -> list[_Topic]:
+    """The payload accelerometer as zgtool_payload_accel x, y, z (ulog_format.py says why not sensor_accel)."""
+    if not _present(log, PAYLOAD_ACC):
+        return []
+    values = _f32(log, PAYLOAD_ACC, path)
+    return [_Topic(PAYLOAD_TOPIC, tuple(_Field("float", k, values[:, i]) for i, k in enumerate("xyz")))]
+
+
+def _mode_codes(log: FlightLog, path: Path) -> np.ndarray:
+    """Index of each sample's mode in MODES; refuse a mode zgtool does not know."""
+    index = {m: i for i, m in enumerate(MODES)}
+    codes = np.array([index.get(str(m), -1) for m in log.mode])
+    bad = np.flatnonzero(codes < 0)
+    if bad.size:
+        raise ZgtoolError(f"{path}: field 'mode', row {bad[0] + 1}: unknown mode '{log.mode[bad[0]]}' "
+                          f"(known: {', '.join(MODES)})")
+    return codes
+
+
+def _status_from_modes(codes: np.ndarray) -> _Topic:
+    """vehicle_status at the first sample and at every mode change: MODE_NAV_STATE, armed."""
+    rows = np.flatnonzero(np.concatenate([[True], codes[1:] != codes[:-1]]))
+    nav = np.array([MODE_NAV_STATE[MODES[c]] for c in codes[rows]], dtype=np.uint8)
+    return _Topic("vehicle_status", (_Field("uint8_t", NAV_STATE, nav),
+                                     _Field("uint8_t", "arming_state", np.full(rows.size, ARMING_STATE_ARMED, np.uint8))),
+                  rows)
+
+
 def _status_and_mode(log: FlightLog, path: Path) -> list[_Topic]:
     out = []
+    codes = _mode_codes(log, path) if log.mode is not None else None
+    if NAV_STATE not in log.channels and codes is not None:
+        out.append(_status_from_modes(codes))
     if NAV_STATE in log.channels:
         v = log[NAV_STATE]
         rows = np.flatnonzero(np.isfinite(v))
@@ -184,13 +234,7 @@ def _status_and_mode(log: FlightLog, path: Path) -> list[_Topic]:
             raise ZgtoolError(f"{path}: field '{NAV_STATE}', row {bad[0] + 1}: {v[bad[0]]} is not a "
                               f"PX4 nav_state (an integer 0..255)")
         out.append(_Topic("vehicle_status", (_Field("uint8_t", NAV_STATE, v[rows].astype(np.uint8)),), rows))
-    if log.mode is not None:
-        index = {m: i for i, m in enumerate(MODES)}
-        codes = np.array([index.get(str(m), -1) for m in log.mode])
-        bad = np.flatnonzero(codes < 0)
-        if bad.size:
-            raise ZgtoolError(f"{path}: field 'mode', row {bad[0] + 1}: unknown mode '{log.mode[bad[0]]}' "
-                              f"(known: {', '.join(MODES)})")
+    if codes is not None:
         out.append(_Topic(MODE_TOPIC, (_Field("uint8_t", "mode", codes.astype(np.uint8)),)))
     return out
 
@@ -218,6 +262,11 @@ def _msg(kind: str, payload: bytes) -> bytes:
 def _info_key(ctype: str, key: str) -> bytes:
     k = f"{ctype} {key}".encode()
     return struct.pack("<B", len(k)) + k
+
+
+def _param_msg(name: str, ctype: str, value) -> bytes:
+    """A ULog 'P' parameter message: same layout as 'I' (PX4 parameters are int32_t or float)."""
+    return _msg("P", _info_key(ctype, name) + struct.pack("<i" if ctype == "int32_t" else "<f", value))
 
 
 def _info_str(key: str, value: str) -> bytes:
