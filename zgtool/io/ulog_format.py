@@ -35,6 +35,9 @@ from __future__ import annotations
 
 import json
 import math
+import mmap
+import struct
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
@@ -192,3 +195,99 @@ def _table(out: dict, section: str) -> dict:
     for part in str(section).split("."):
         out = out.setdefault(part, {})
     return out
+
+
+#: pyulog 1.3's definitions loop (ULog._read_file_definitions): message types it parses there,
+#: types that end the section, and its test for a damaged header (_check_packet_corruption).
+_DEFINITION_TYPES = frozenset(b"IMFPQB")
+_DATA_START_TYPES = frozenset(b"ALC")
+_PYULOG_MAX_SANE_SIZE = 10000
+_BASIC_TYPES = frozenset(("int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t", "uint32_t", "int64_t",
+                          "uint64_t", "float", "double", "bool", "char"))
+#: Bounds on a format's nesting depth and flattened field count; PX4's largest messages flatten to
+#: a few hundred fields, three levels deep.
+_MAX_FORMAT_DEPTH, _MAX_FORMAT_FIELDS = 32, 100_000
+
+def check_pyulog_terminates(path: Path) -> None:
+    """Refuse the files on which pyulog 1.3 would not terminate. Its definitions loop steps back
+    ``2 + msg_size`` bytes after a damaged header (type 0, size 0 or > 10000) to retry one byte on;
+    when the header declared more bytes than remain, that step goes backwards and the walk can
+    cycle for ever. This walks the section the same way (positions only: linear) and refuses a
+    revisited position; it also refuses formats that contain themselves (pyulog recurses without
+    end) or flatten to absurd sizes (pyulog builds one object per flattened field)."""
+    with open(path, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            return                      # pyulog refuses it itself: not a ULog header
+        size = fh.seek(0, 2)
+        if size < 16:
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            formats = _walk_definitions(buf, size, path)
+    depth_of = {}
+    for name in formats:
+        _flat_fields(name, formats, depth_of, (), path)
+
+
+def _walk_definitions(buf, size: int, path: Path) -> dict:
+    """Walk the definitions section as pyulog does; return its formats {name: [(type, count)]}."""
+    pos, seen, formats = 16, set(), {}
+    while size - pos >= 3:
+        if pos in seen:
+            raise ZgtoolError(f"{path}: not a readable ULog file: a damaged message header declares more bytes "
+                              f"than the file holds, and pyulog would loop back to byte {pos} forever")
+        seen.add(pos)
+        msg_size, msg_type = struct.unpack_from("<HB", buf, pos)
+        end = min(pos + 3 + msg_size, size)
+        if msg_type in _DATA_START_TYPES:
+            break
+        if msg_type == ord("F"):
+            formats.update(_format(bytes(buf[pos + 3:end])))
+        if msg_type not in _DEFINITION_TYPES and (msg_type == 0 or msg_size == 0 or msg_size > _PYULOG_MAX_SANE_SIZE):
+            if end - 2 - msg_size < 0:  # pyulog would seek before the start of the file
+                raise ZgtoolError(f"{path}: not a readable ULog file: the message header at byte {pos} "
+                                  f"declares {msg_size} bytes, more than the file holds")
+            pos = end - 2 - msg_size    # pyulog steps back to retry one byte further on
+        else:
+            pos = end
+    return formats
+
+
+def _format(data: bytes) -> dict:
+    """One 'F' message as pyulog reads it ("name:type[n] field;..."); {} where pyulog drops it."""
+    parts = data.decode("utf-8", "ignore").split(":")
+    if len(parts) < 2:
+        return {}
+    fields = []
+    for item in filter(None, parts[1].split(";")):
+        words = item.split(" ")
+        if len(words) < 2:
+            return {}
+        ctype, _, rest = words[0].partition("[")
+        try:
+            count = int(rest[:rest.find("]")]) if rest else 0
+        except ValueError:
+            return {}
+        if not 0 <= count <= 0xFFFF:
+            return {}
+        fields.append((ctype, max(count, 1)))
+    return {parts[0]: fields}
+
+
+def _flat_fields(name: str, formats: dict, memo: dict, stack: tuple, path: Path) -> int:
+    """Fields of format ``name`` once nested types are flattened (pyulog flattens them recursively);
+    refuse a format that contains itself, nests too deep or flattens to too many fields."""
+    if name in memo:
+        return memo[name]
+    if name in stack or len(stack) > _MAX_FORMAT_DEPTH:
+        raise ZgtoolError(f"{path}: not a readable ULog file: format '{(stack or (name,))[0][:40]}' contains "
+                          f"itself or nests deeper than {_MAX_FORMAT_DEPTH} levels")
+    total = 0
+    for ctype, count in formats[name]:
+        inner = 1 if ctype in _BASIC_TYPES or ctype not in formats else \
+            _flat_fields(ctype, formats, memo, (*stack, name), path)
+        total += count * inner
+        if total > _MAX_FORMAT_FIELDS:
+            raise ZgtoolError(f"{path}: not a readable ULog file: format '{name[:40]}' flattens to more "
+                              f"than {_MAX_FORMAT_FIELDS} fields")
+    memo[name] = total
+    return total

@@ -24,7 +24,7 @@ meta["nonfinite_values"]).
 
 Corrupt files: pyulog 1.3 recovers from most damage but loops forever when a damaged message
 header in the definitions section declares more bytes than the file still holds (it seeks back
-past its own start) and recurses without end on a format that contains itself. ``_guard`` walks
+past its own start) and recurses without end on a format that contains itself. ``ulog_format.check_pyulog_terminates`` walks
 the definitions section first exactly as pyulog will (message positions only, a linear scan) and
 checks the formats' nesting, so such files are refused in one line instead of hanging; whatever
 pyulog then raises on a damaged file is a refusal too. The vehicle's ZG_* parameters come back as
@@ -35,8 +35,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import mmap
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +43,8 @@ from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, PAYLOAD_ACC, POS, QUAT, ROTOR_RPM, SERVO_CMD,
                                  SERVO_POS, STANDARD_CHANNELS, VEL, FlightLog)
 from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
-                                    INFO_VEHICLE, MAGIC, MODE_TOPIC, NAV_STATE, PAYLOAD_TOPIC, ROTOR_TOPIC, SERVO_TOPIC,
-                                    decode_vehicle_params, nav_state_name)
+                                    INFO_VEHICLE, MODE_TOPIC, NAV_STATE, PAYLOAD_TOPIC, ROTOR_TOPIC, SERVO_TOPIC,
+                                    check_pyulog_terminates, decode_vehicle_params, nav_state_name)
 
 
 def _arr(name: str, n: int) -> tuple[str, ...]:
@@ -75,16 +73,6 @@ MAPS = (
 )
 TOPICS = sorted({t for t, _ in ACC_SOURCES + GYRO_SOURCES} | {m[1] for m in MAPS} | {MODE_TOPIC, EXTRA_TOPIC})
 
-#: pyulog 1.3's definitions loop (ULog._read_file_definitions): message types it parses there,
-#: types that end the section, and its test for a damaged header (_check_packet_corruption).
-_DEFINITION_TYPES = frozenset(b"IMFPQB")
-_DATA_START_TYPES = frozenset(b"ALC")
-_PYULOG_MAX_SANE_SIZE = 10000
-_BASIC_TYPES = frozenset(("int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t", "uint32_t", "int64_t",
-                          "uint64_t", "float", "double", "bool", "char"))
-#: Bounds on a format's nesting depth and flattened field count; PX4's largest messages flatten to
-#: a few hundred fields, three levels deep.
-_MAX_FORMAT_DEPTH, _MAX_FORMAT_FIELDS = 32, 100_000
 #: A time base that loses more than this share of its samples to non-increasing stamps is corrupt.
 _MAX_DROPPED_SHARE = 0.5
 
@@ -95,7 +83,7 @@ def read_ulog(path) -> FlightLog:
     ulog, parser_output = _parse(path)
     topics = {d.name: d for d in ulog.data_list
               if d.multi_id == 0 and "timestamp" in d.data and len(d.data["timestamp"])}
-    acc_topic, acc_fields = _pick_accel(topics, path)
+    acc_topic, acc_fields = _pick_accel(topics, ulog, path)
     t_us, keep = _clean_times(topics[acc_topic].data["timestamp"], acc_topic, path)
     info = ulog.msg_info_dict
     keep_empty = INFO_CHANNELS in info      # zgtool wrote it: an all-NaN channel was a channel
@@ -114,6 +102,8 @@ def read_ulog(path) -> FlightLog:
             break
     skipped = _skip_unset_outputs(topics)
     dropped = _map_topics(topics, t_s, origin, keep_empty, channels, source, used)
+    if skipped and skipped["messages"] == skipped["of"]:
+        dropped.update(dict.fromkeys(SERVO_CMD, f"actuator_outputs: all {skipped['of']} messages say noutputs = 0"))
     if INFO_CHANNELS in info:       # a zgtool file: NaN fillers of absent channels are not channels
         listed = set(filter(None, str(info[INFO_CHANNELS]).split(",")))
         channels = {k: v for k, v in channels.items() if k in listed}
@@ -174,7 +164,9 @@ def _origin(info, first_us: int, path: Path) -> int:
 
 
 def _floats(raw) -> np.ndarray:
-    return np.asarray(raw, dtype=float)
+    """A field as float64; a signalling-NaN bit pattern (a damaged float) is a quiet NaN, silently."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(raw, dtype=float)
 
 
 def _inf_to_nan(channels: dict) -> dict:
@@ -259,7 +251,7 @@ def _parse(path: Path, header_only: bool = False):
 
     if not path.is_file():
         raise ZgtoolError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
-    _guard(path)
+    check_pyulog_terminates(path)
     out = io.StringIO()
     try:
         with contextlib.redirect_stdout(out):   # pyulog prints its corruption notes
@@ -273,92 +265,20 @@ def _parse(path: Path, header_only: bool = False):
     return ulog, out.getvalue().strip()
 
 
-def _guard(path: Path) -> None:
-    """Refuse the files on which pyulog would not terminate (module docstring)."""
-    with open(path, "rb") as fh:
-        if fh.read(len(MAGIC)) != MAGIC:
-            return                      # pyulog refuses it itself: not a ULog header
-        size = fh.seek(0, 2)
-        if size < 16:
-            return
-        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-            formats = _walk_definitions(buf, size, path)
-    depth_of = {}
-    for name in formats:
-        _flat_fields(name, formats, depth_of, (), path)
-
-
-def _walk_definitions(buf, size: int, path: Path) -> dict:
-    """Walk the definitions section as pyulog does; return its formats {name: [(type, count)]}."""
-    pos, seen, formats = 16, set(), {}
-    while size - pos >= 3:
-        if pos in seen:
-            raise ZgtoolError(f"{path}: not a readable ULog file: a damaged message header declares more bytes "
-                              f"than the file holds, and pyulog would loop back to byte {pos} forever")
-        seen.add(pos)
-        msg_size, msg_type = struct.unpack_from("<HB", buf, pos)
-        end = min(pos + 3 + msg_size, size)
-        if msg_type in _DATA_START_TYPES:
-            break
-        if msg_type == ord("F"):
-            formats.update(_format(bytes(buf[pos + 3:end])))
-        if msg_type not in _DEFINITION_TYPES and (msg_type == 0 or msg_size == 0 or msg_size > _PYULOG_MAX_SANE_SIZE):
-            if end - 2 - msg_size < 0:  # pyulog would seek before the start of the file
-                raise ZgtoolError(f"{path}: not a readable ULog file: the message header at byte {pos} "
-                                  f"declares {msg_size} bytes, more than the file holds")
-            pos = end - 2 - msg_size    # pyulog steps back to retry one byte further on
-        else:
-            pos = end
-    return formats
-
-
-def _format(data: bytes) -> dict:
-    """One 'F' message as pyulog reads it ("name:type[n] field;..."); {} where pyulog drops it."""
-    parts = data.decode("utf-8", "ignore").split(":")
-    if len(parts) < 2:
-        return {}
-    fields = []
-    for item in filter(None, parts[1].split(";")):
-        words = item.split(" ")
-        if len(words) < 2:
-            return {}
-        ctype, _, rest = words[0].partition("[")
-        try:
-            count = int(rest[:rest.find("]")]) if rest else 0
-        except ValueError:
-            return {}
-        if not 0 <= count <= 0xFFFF:
-            return {}
-        fields.append((ctype, max(count, 1)))
-    return {parts[0]: fields}
-
-
-def _flat_fields(name: str, formats: dict, memo: dict, stack: tuple, path: Path) -> int:
-    """Fields of format ``name`` once nested types are flattened (pyulog flattens them recursively);
-    refuse a format that contains itself, nests too deep or flattens to too many fields."""
-    if name in memo:
-        return memo[name]
-    if name in stack or len(stack) > _MAX_FORMAT_DEPTH:
-        raise ZgtoolError(f"{path}: not a readable ULog file: format '{(stack or (name,))[0][:40]}' contains "
-                          f"itself or nests deeper than {_MAX_FORMAT_DEPTH} levels")
-    total = 0
-    for ctype, count in formats[name]:
-        inner = 1 if ctype in _BASIC_TYPES or ctype not in formats else \
-            _flat_fields(ctype, formats, memo, (*stack, name), path)
-        total += count * inner
-        if total > _MAX_FORMAT_FIELDS:
-            raise ZgtoolError(f"{path}: not a readable ULog file: format '{name[:40]}' flattens to more "
-                              f"than {_MAX_FORMAT_FIELDS} fields")
-    memo[name] = total
-    return total
-
-
-def _pick_accel(topics, path: Path) -> tuple[str, tuple[str, ...]]:
+def _pick_accel(topics, ulog, path: Path) -> tuple[str, tuple[str, ...]]:
     found = [(t, f) for t, f in ACC_SOURCES if t in topics and set(f) <= set(topics[t].data)]
     if not found:
         names = ", ".join(t for t, _ in ACC_SOURCES)
+        logged = {d.name: d for d in ulog.data_list if d.multi_id == 0}
+        for topic, fields in ACC_SOURCES:
+            if topic in logged:     # logged, but its format lost the fields (a damaged 'F' message)
+                lacking = [f for f in ("timestamp", *fields) if f not in logged[topic].data]
+                raise ZgtoolError(f"{path}: field '{ACC[0]}': the accelerometer topic {topic} has no field "
+                                  f"{lacking[0] if lacking else 'timestamp'!r} (a damaged format?); zgtool "
+                                  f"needs it as the time base")
+        damaged = "; pyulog found the file damaged" if ulog.file_corruption else ""
         raise ZgtoolError(f"{path}: field '{ACC[0]}': no accelerometer in this ULog (none of the topics "
-                          f"{names} is logged); zgtool needs one as the time base")
+                          f"{names} is logged{damaged}); zgtool needs one as the time base")
     if found[0][0] == "sensor_combined":
         return found[0]
     return max(found, key=lambda tf: len(topics[tf[0]].data["timestamp"]))
@@ -387,6 +307,8 @@ def _clean_times(raw, topic: str, path: Path) -> tuple[np.ndarray, np.ndarray]:
     later[1:] = t[idx[1:]] > np.maximum.accumulate(t[idx])[:-1]
     keep[idx[~later]] = False
     kept = int(keep.sum())
+    if t.size < 2:
+        raise ZgtoolError(f"{path}: field 'timestamp': {topic} has {t.size} sample; a flight log needs at least 2")
     if kept < 2 or kept < (1 - _MAX_DROPPED_SHARE) * t.size:
         raise ZgtoolError(f"{path}: field 'timestamp': {t.size - kept} of {t.size} {topic} samples have a "
                           f"timestamp that is not increasing; the time base is unusable")
@@ -410,7 +332,7 @@ def _resample(dataset, fields, valid, kind: str, t_s, origin: int) -> np.ndarray
     if tt.size == 0:
         return np.full((t_s.size, len(fields)), np.nan)
     data = dataset.data
-    v = np.column_stack([np.asarray(data[f], float)[order] for f in fields])
+    v = np.column_stack([_floats(data[f])[order] for f in fields])
     if valid is not None:
         for i, flag in enumerate(valid):
             if flag in data:
