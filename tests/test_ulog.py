@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import functools
+import shutil
 import subprocess
 import sys
+import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -18,9 +21,12 @@ from zgtool.io import FlightLog, read_log, write_log
 from zgtool.io.csvlog import read_csv_log, write_csv_log
 from zgtool.io.flightlog import ACC, GYRO, MODES, PAYLOAD_ACC, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL
 from zgtool.io.loginfo import convert_log
-from zgtool.io.ulog import nav_state_name, read_ulog, write_ulog
+from zgtool.io.ulog import (MODE_NAV_STATE, nav_state_name, param_name, read_ulog, vehicle_params_from_ulog,
+                            write_ulog)
+from zgtool.vehicle.load import load_vehicle, reference_vehicle_path, vehicle_from_mapping
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "ulog" / "pyulog_sample_appended_multiple.ulg"
+MUTATED = sorted((Path(__file__).resolve().parent / "data" / "ulog_mutated").glob("*.ulg"))
 BIN = Path(sys.executable).parent
 #: float32 keeps 24 significant bits: |x - float32(x)| <= 2**-24 |x|; one ulp (2**-23) is the bound.
 F32_RTOL = 2.0 ** -23
@@ -356,3 +362,243 @@ def test_all_nan_channel_survives_a_zgtool_roundtrip(tmp_path, rng):
     assert sorted(back.names) == sorted(log.names)
     assert np.isnan(back["battery_v"]).all() and np.isnan(back["airspeed_mps"]).all()
     np.testing.assert_allclose(back["pos_n_m"], log["pos_n_m"], rtol=F32_RTOL)
+
+
+# ---------------------------------------------------------------- PX4 views: status, outputs, parameters
+
+def _mission_log(n_per_mode: int = 25, params: dict | None = None) -> FlightLog:
+    """Every zgtool mode in mission order (each for n samples at 250 Hz), no PX4 nav_state channel."""
+    n = n_per_mode * len(MODES)
+    t = np.arange(n) * 0.004
+    ch = {a: np.zeros(n) for a in ACC[:2]} | {"acc_z_mps2": np.full(n, -G0)}
+    ch.update({c: 1500.0 + 10.0 * k + np.arange(n) % 7 for k, c in enumerate(SERVO_CMD)})
+    mode = np.repeat(np.array(MODES, dtype=object), n_per_mode)
+    return FlightLog(t, ch, mode, source="mission", meta={"vehicle_params": params} if params else {})
+
+
+def test_vehicle_status_from_modes_and_exact_modes_back(tmp_path):
+    log = _mission_log()
+    out = tmp_path / "m.ulg"
+    write_ulog(log, out)
+    st = ULog(str(out)).get_dataset("vehicle_status").data
+    # one message at the first sample and at each of the 7 mode changes, stamped at that sample
+    assert st["timestamp"].tolist() == [25 * k * 4000 for k in range(len(MODES))]
+    assert st["nav_state"].tolist() == [MODE_NAV_STATE[m] for m in MODES] == [2, 14, 14, 14, 14, 4, 5, 13]
+    assert set(st["arming_state"]) == {2}                                  # ARMED throughout
+    back = read_ulog(out)
+    assert list(back.mode) == list(log.mode) and back.meta["mode_source"] == "zgtool_mode"
+    assert "nav_state" not in back.names                                   # derived, not a channel
+    # PX4's table maps every nav_state zgtool writes back to the mode it came from, except
+    # OFFBOARD (the four flight-computer phases), which nav_state alone cannot tell apart
+    for mode, nav in MODE_NAV_STATE.items():
+        assert nav_state_name(nav)[1] == (None if nav == 14 else mode)
+
+
+def test_nav_state_alone_gives_the_px4_view(tmp_path):
+    """Without zgtool_mode a reader has only nav_state: OFFBOARD has no zgtool mode, so none is made up."""
+    write_ulog(_mission_log(), tmp_path / "m.ulg")
+    u = ULog(str(tmp_path / "m.ulg"))
+    u.data_list[:] = [d for d in u.data_list if d.name != "zgtool_mode"]
+    u.write_ulog(str(tmp_path / "px4.ulg"))
+    back = read_ulog(tmp_path / "px4.ulg")
+    assert back.mode is None and "14 (OFFBOARD)" in back.meta["mode_source"]
+
+
+def test_actuator_outputs_sixteen_wide(tmp_path):
+    log = _mission_log()
+    write_ulog(log, tmp_path / "m.ulg")
+    ao = ULog(str(tmp_path / "m.ulg")).get_dataset("actuator_outputs").data
+    assert np.all(ao["noutputs"] == 4)
+    assert [f"output[{i}]" in ao for i in range(17)] == [True] * 16 + [False]
+    for i, c in enumerate(SERVO_CMD):                  # whole microseconds: exact in float32
+        np.testing.assert_array_equal(ao[f"output[{i}]"], log[c])
+    assert all(np.all(ao[f"output[{i}]"] == 0) for i in range(4, 16))
+    np.testing.assert_array_equal(read_ulog(tmp_path / "m.ulg").stack(SERVO_CMD), log.stack(SERVO_CMD))
+
+
+def _reference_mapping() -> dict:
+    doc = tomllib.loads(reference_vehicle_path().read_text())
+    doc["thrust_curve"]["stand_csv"] = str(reference_vehicle_path().parent / doc["thrust_curve"]["stand_csv"])
+    doc["effects"] = {"body_drag": {"drag_coefficient_factor": 1.8}}
+    return doc
+
+
+def test_vehicle_parameters_round_trip_and_rebuild_the_vehicle(tmp_path):
+    doc = _reference_mapping()
+    out = tmp_path / "v.ulg"
+    write_ulog(_mission_log(params=doc), out)
+    back = read_log(out).meta["vehicle_params"]
+    assert back == doc and vehicle_params_from_ulog(out) == doc
+    assert back["servo"]["us_per_rad"] == 4444.444              # float64 kept (float32: 4444.44385)
+    assert vehicle_params_from_ulog(GOLDEN) is None              # a PX4 log has none of zgtool's
+    # zgtool.vehicle builds the same vehicle from the mapping as from the TOML file
+    rebuilt = vehicle_from_mapping(back, base_dir=tmp_path, source="from ulog")
+    ref = load_vehicle(None)
+    for section in ("airframe", "rotor", "servo", "imu", "mission", "geofence", "payload_accelerometer"):
+        assert getattr(rebuilt, section) == getattr(ref, section), section
+    assert rebuilt.effects == {"body_drag": {"drag_coefficient_factor": 1.8}}
+    # a ULog -> ULog trip carries them through FlightLog.meta
+    write_ulog(read_ulog(out), tmp_path / "again.ulg")
+    assert vehicle_params_from_ulog(tmp_path / "again.ulg") == doc
+
+
+def test_vehicle_parameters_in_px4_tools(tmp_path):
+    out = tmp_path / "v.ulg"
+    write_ulog(_mission_log(params=_reference_mapping()), out)
+    params = subprocess.run([str(BIN / "ulog_params"), str(out)], capture_output=True, text=True, timeout=60)
+    assert params.returncode == 0, params.stderr
+    rows = dict(line.split(",", 1) for line in params.stdout.split())
+    assert rows["ZG_AF_MASS_KG"] == "9.0" and rows["ZG_ROT_BLADES"] == "2"
+    assert [rows[f"ZG_ROT_SPIN_{i}"] for i in range(1, 5)] == ["1", "1", "-1", "-1"]
+    assert float(rows["ZG_EF_BODY_DRAG_DRAG_COEFFICIENT_FACTOR"]) == pytest.approx(1.8, rel=F32_RTOL)
+    assert param_name("servo", "us_per_rad") == "ZG_SRV_US_PER_RAD"
+    info = subprocess.run([str(BIN / "ulog_info"), str(out)], capture_output=True, text=True, timeout=60)
+    assert info.returncode == 0 and "vehicle_status" in info.stdout
+    assert "actuator_outputs (0, 76)" in info.stdout          # timestamp 8 + noutputs 4 + 16 floats
+
+
+def test_changed_parameter_wins_over_the_table(tmp_path):
+    """A parameter edited after writing (value no longer the table's float32) is read as edited."""
+    write_ulog(_mission_log(params=_reference_mapping()), tmp_path / "v.ulg")
+    u = ULog(str(tmp_path / "v.ulg"))
+    u.initial_parameters["ZG_AF_MASS_KG"] = 9.5
+    u.write_ulog(str(tmp_path / "edited.ulg"))
+    back = vehicle_params_from_ulog(tmp_path / "edited.ulg")
+    assert back["airframe"]["mass_kg"] == 9.5 and back["servo"]["us_per_rad"] == 4444.444
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"rotor": {"blades": 2 ** 31}}, r"\[rotor\] blades: 2147483648 does not fit"),
+    ({"airframe": {"mass_kg": float("nan")}}, r"mass_kg: nan is not finite"),
+    ({"airframe": {"inertia_kg_m2": [0.3, "x"]}}, r"inertia_kg_m2: str cannot be"),
+])
+def test_vehicle_parameters_refused_without_output(tmp_path, params, match):
+    with pytest.raises(ZgtoolError, match=match):
+        write_ulog(_mission_log(params=params), tmp_path / "v.ulg")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_payload_accelerometer_through_csv_and_ulog(tmp_path, rng):
+    log = _synthetic(rng, 200)
+    write_csv_log(log, tmp_path / "a.csv")
+    header = (tmp_path / "a.csv").read_text().splitlines()[0].split(",")
+    # SPEC 4.1 order: the payload columns follow rotor_rpm_4, before extras and mode
+    assert header[header.index("rotor_rpm_4") + 1:header.index("rotor_rpm_4") + 4] == list(PAYLOAD_ACC)
+    convert_log(tmp_path / "a.csv", tmp_path / "b.ulg")
+    u = ULog(str(tmp_path / "b.ulg"))
+    pa = u.get_dataset("zgtool_payload_accel").data
+    a = read_csv_log(tmp_path / "a.csv")
+    assert set(PAYLOAD_ACC) <= set(a.names)                        # CSV reads them back as channels
+    np.testing.assert_array_equal(pa["z"], a["payload_acc_z_mps2"].astype(np.float32))
+    assert "payload_acc_x_mps2" not in {f for d in u.data_list for f in d.data if d.name == "zgtool_extra"}
+    back = read_ulog(tmp_path / "b.ulg")
+    assert back.meta["channel_topics"]["payload_acc_y_mps2"] == "zgtool_payload_accel"
+    for c in PAYLOAD_ACC:        # float32 in the ULog, 9 digits in the CSV
+        np.testing.assert_allclose(back[c], log[c], rtol=F32_RTOL + 1e-8, atol=0)
+
+
+# ---------------------------------------------------------------- actuator_outputs with noutputs = 0
+
+def test_noutputs_zero_messages_skipped_and_counted(tmp_path):
+    write_ulog(_mission_log(), tmp_path / "m.ulg")
+    u = ULog(str(tmp_path / "m.ulg"))
+    ao = u.get_dataset("actuator_outputs").data
+    unset = np.arange(ao["noutputs"].size) % 3 == 1               # every third message from the 2nd
+    ao["noutputs"][unset] = 0
+    u.write_ulog(str(tmp_path / "z.ulg"))
+    back = read_ulog(tmp_path / "z.ulg")
+    sk = back.meta["actuator_outputs_skipped"]
+    assert (sk["messages"], sk["of"], sk["reason"]) == (int(unset.sum()), unset.size, "noutputs = 0")
+    assert sk["carried_us"] == [1500.0, 1536.0]                    # 1500 + 10 k + (i % 7)
+    assert any("noutputs = 0" in note for note in back.meta["reader_notes"])
+    # a skipped message's sample holds the previous valid command (zero-order hold)
+    raw = ao["output[0]"].astype(float)
+    j = np.flatnonzero(unset)
+    np.testing.assert_array_equal(back["servo_cmd_us_1"][j], raw[j - 1])
+    ao["noutputs"][:] = 0
+    u.write_ulog(str(tmp_path / "none.ulg"))
+    none = read_ulog(tmp_path / "none.ulg")
+    assert "servo_cmd_us_1" not in none.names
+    assert "noutputs = 0" in none.meta["channels_dropped"]["servo_cmd_us_1"]
+
+
+def test_roboto_noutputs_zero_reported(shared_dir):
+    log = _read(str(shared_dir / "data/real/ulog/roboto_test.ulg"))
+    sk = log.meta["actuator_outputs_skipped"]
+    # 73 of its 91 messages say noutputs = 0 while carrying motor PWM (1000 us idle to 1404 us)
+    assert (sk["messages"], sk["of"]) == (73, 91) and sk["carried_us"] == [1000.0, 1404.0]
+    assert np.nanmax(log["servo_cmd_us_1"]) == 1500.0              # the 18 valid ones: all 1500 us
+
+
+# ---------------------------------------------------------------- damaged files
+
+@pytest.mark.parametrize("path", MUTATED, ids=lambda p: p.name)
+def test_mutated_ulogs_refused_quickly(path):
+    """pyulog alone loops forever (m0077/m0100) or recurses without end on these files."""
+    assert len(MUTATED) == 4
+    t0 = time.perf_counter()
+    with pytest.raises(ZgtoolError) as err:
+        read_log(path)
+    # the guard is a linear walk of a few kB: milliseconds; 5 s leaves room for a loaded machine
+    assert time.perf_counter() - t0 < 5.0
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: not a readable ULog file") and "\n" not in msg
+    with pytest.raises(ZgtoolError):
+        vehicle_params_from_ulog(path)
+
+
+def test_byte_flipped_ulogs_read_or_refused(tmp_path):
+    """200 seeded byte flips of a zgtool ULog (header, definitions and data): each either reads
+    (with the file's own time base) or is refused in one line naming the file; never another error."""
+    src = tmp_path / "base.ulg"
+    write_ulog(_mission_log(params=_reference_mapping()), src)
+    blob = np.frombuffer(src.read_bytes(), np.uint8)
+    rng = np.random.default_rng(20261216)
+    outcomes = {"read": 0, "refused": 0}
+    for k in range(200):
+        b = blob.copy()
+        idx = rng.integers(0, b.size if k % 2 else 6000, rng.integers(1, 6))   # half in the definitions
+        b[idx] ^= rng.integers(1, 256, idx.size).astype(np.uint8)
+        f = tmp_path / f"flip{k}.ulg"
+        f.write_bytes(b.tobytes())
+        try:
+            log = read_ulog(f)
+            assert np.all(np.diff(log.t_s) > 0)
+            outcomes["read"] += 1
+        except ZgtoolError as exc:
+            assert str(exc).startswith(str(f)) and "\n" not in str(exc)
+            outcomes["refused"] += 1
+    assert outcomes["read"] > 0 and outcomes["refused"] > 0
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("sc_all_nan.ulg", "no finite accelerometer value"),
+    ("sc_one_sample.ulg", "has 1 sample"),
+    ("sc_same_timestamp.ulg", "499 of 500 sensor_combined samples"),
+    ("zg_mode_table_xss.ulg", "field 'zgtool_mode_table': unknown mode"),
+    ("zg_origin_text.ulg", "field 'zgtool_t_origin_us'"),
+    ("format_no_timestamp.ulg", "sensor_combined has no field 'timestamp'"),
+])
+def test_fuzz_ulogs_refused_in_one_line(shared_dir, case, expect):
+    path = shared_dir / "fuzz_cases" / "cases" / "ulog" / case
+    with pytest.raises(ZgtoolError, match=expect) as err:
+        read_ulog(path)
+    assert str(err.value).startswith(str(path))
+
+
+def test_every_fuzz_ulog_read_or_refused(shared_dir, tmp_path):
+    """Every ULog of the fuzzing pass, through ``log info`` as a user runs it: exit 0 or exit 1
+    with one line, never a traceback."""
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+
+    cases = sorted((shared_dir / "fuzz_cases" / "cases").glob("**/*.ulg"))
+    assert len(cases) >= 12
+    for path in cases:
+        copy = tmp_path / "case.ulg"          # the file name itself is another test's subject
+        shutil.copyfile(path, copy)
+        r = CliRunner().invoke(app, ["log", "info", str(copy)])
+        assert r.exit_code in (0, 1) and "Traceback" not in r.output, (path, r.output[-300:])
+        if r.exit_code == 1:
+            assert len(r.stderr.strip().splitlines()) == 1, (path, r.stderr)

@@ -104,13 +104,14 @@ def read_ulog(path) -> FlightLog:
     dropped = _map_topics(topics, t_s, origin, keep_empty, channels, source, used)
     if skipped and skipped["messages"] == skipped["of"]:
         dropped.update(dict.fromkeys(SERVO_CMD, f"actuator_outputs: all {skipped['of']} messages say noutputs = 0"))
+    nav_state = channels.get(NAV_STATE)     # a zgtool file's is derived from its modes, not a channel
     if INFO_CHANNELS in info:       # a zgtool file: NaN fillers of absent channels are not channels
         listed = set(filter(None, str(info[INFO_CHANNELS]).split(",")))
         channels = {k: v for k, v in channels.items() if k in listed}
-    mode, mode_note = _mode(topics, info, channels.get(NAV_STATE), t_s, origin, path)
+    mode, mode_note = _mode(topics, info, nav_state, t_s, origin, path)
     if mode is not None and MODE_TOPIC in topics:
         used["mode"] = MODE_TOPIC
-    meta = _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output)
+    meta = _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output, nav_state)
     meta["channel_topics"] = {k: v for k, v in source.items() if k in channels}
     meta["acc_samples_dropped_nonincreasing"] = int((~keep).sum())
     meta["nonfinite_values"] = _inf_to_nan(channels)
@@ -430,7 +431,7 @@ def _release(info) -> int | None:
     return int(value) if isinstance(value, (int, np.integer)) and not isinstance(value, bool) else None
 
 
-def _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output) -> dict:
+def _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output, nav_state) -> dict:
     info = ulog.msg_info_dict
     rates, spans = {}, {}
     for topic in sorted(set(used.values())):
@@ -440,8 +441,8 @@ def _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser
         rates[topic] = 1e6 / gap if gap > 0 else None
         spans[topic] = [float((t[0] - origin) / 1e6), float((t[-1] - origin) / 1e6)]
     nav = {}
-    if NAV_STATE in channels:
-        for v in np.unique(channels[NAV_STATE][np.isfinite(channels[NAV_STATE])]):
+    if nav_state is not None:
+        for v in np.unique(nav_state[np.isfinite(nav_state)]):
             nav[int(v)] = nav_state_name(int(v), _release(info))[0]
     return {
         "format": "ulog", "t_origin_us": origin, "first_sample_timestamp_us": int(t_us[0]),
