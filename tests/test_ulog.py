@@ -602,3 +602,18 @@ def test_every_fuzz_ulog_read_or_refused(shared_dir, tmp_path):
         assert r.exit_code in (0, 1) and "Traceback" not in r.output, (path, r.output[-300:])
         if r.exit_code == 1:
             assert len(r.stderr.strip().splitlines()) == 1, (path, r.stderr)
+
+
+def test_zero_filled_tail_reads_the_log_quickly(tmp_path):
+    """A pre-allocated log file ends in zeros; pyulog would step over them one byte at a time
+    (~3 s per MB). The reader stops where no message can reach and returns the same flight."""
+    src = tmp_path / "m.ulg"
+    write_ulog(_mission_log(), src)
+    padded = tmp_path / "padded.ulg"
+    padded.write_bytes(src.read_bytes() + bytes(4 << 20))
+    t0 = time.perf_counter()
+    a, b = read_ulog(src), read_ulog(padded)
+    assert time.perf_counter() - t0 < 5.0        # ~0.3 s; untrimmed, 4 MB of zeros take ~12 s
+    np.testing.assert_array_equal(a.t_s, b.t_s)
+    assert a.names == b.names and list(a.mode) == list(b.mode)
+    np.testing.assert_array_equal(a.stack(SERVO_CMD), b.stack(SERVO_CMD))

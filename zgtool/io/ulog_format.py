@@ -208,7 +208,48 @@ _BASIC_TYPES = frozenset(("int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t",
 #: a few hundred fields, three levels deep.
 _MAX_FORMAT_DEPTH, _MAX_FORMAT_FIELDS = 32, 100_000
 
-def check_pyulog_terminates(path: Path) -> None:
+#: No ULog message reaches further than this past its header's first byte (uint16 size + 3).
+_MAX_MESSAGE_SPAN = 3 + 0xFFFF
+
+
+def content_length(path: Path) -> int:
+    """The file's length without the zero bytes at its end that no message can reach (loggers
+    pre-allocate files; pyulog would step over a zero run one byte at a time, ~3 s per MB). Every
+    message header holds a non-zero byte, so all messages end within _MAX_MESSAGE_SPAN of the
+    last non-zero byte."""
+    with open(path, "rb") as fh:
+        size = end = fh.seek(0, 2)
+        while end > 0:
+            start = max(end - (1 << 20), 0)
+            fh.seek(start)
+            chunk = fh.read(end - start).rstrip(b"\0")
+            if chunk:
+                return min(size, start + len(chunk) + _MAX_MESSAGE_SPAN)
+            end = start
+    return 0
+
+
+class FilePrefix:
+    """The first ``limit`` bytes of a file, read-only, as the file object pyulog reads from."""
+
+    def __init__(self, path: Path, limit: int):
+        self._fh, self._limit = open(path, "rb"), limit
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(self._limit - self._fh.tell(), 0)
+        return self._fh.read(left if n is None or n < 0 else min(n, left))
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._fh.seek(self._limit + offset) if whence == 2 else self._fh.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def check_pyulog_terminates(path: Path, size: int | None = None) -> None:
     """Refuse the files on which pyulog 1.3 would not terminate. Its definitions loop steps back
     ``2 + msg_size`` bytes after a damaged header (type 0, size 0 or > 10000) to retry one byte on;
     when the header declared more bytes than remain, that step goes backwards and the walk can
@@ -218,7 +259,7 @@ def check_pyulog_terminates(path: Path) -> None:
     with open(path, "rb") as fh:
         if fh.read(len(MAGIC)) != MAGIC:
             return                      # pyulog refuses it itself: not a ULog header
-        size = fh.seek(0, 2)
+        size = fh.seek(0, 2) if size is None else size
         if size < 16:
             return
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:

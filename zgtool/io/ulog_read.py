@@ -44,7 +44,8 @@ from zgtool.io.flightlog import (ACC, BATTERY, GYRO, MODES, PAYLOAD_ACC, POS, QU
                                  SERVO_POS, STANDARD_CHANNELS, VEL, FlightLog)
 from zgtool.io.ulog_format import (ACC_BC, EXTRA_TOPIC, GYRO_BC, INFO_CHANNELS, INFO_MODE_TABLE, INFO_ORIGIN,
                                     INFO_VEHICLE, MODE_TOPIC, NAV_STATE, PAYLOAD_TOPIC, ROTOR_TOPIC, SERVO_TOPIC,
-                                    check_pyulog_terminates, decode_vehicle_params, nav_state_name)
+                                    FilePrefix, check_pyulog_terminates, content_length,
+                                    decode_vehicle_params, nav_state_name)
 
 
 def _arr(name: str, n: int) -> tuple[str, ...]:
@@ -252,11 +253,12 @@ def _parse(path: Path, header_only: bool = False):
 
     if not path.is_file():
         raise ZgtoolError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
-    check_pyulog_terminates(path)
+    size = content_length(path)
+    check_pyulog_terminates(path, size)
     out = io.StringIO()
     try:
         with contextlib.redirect_stdout(out):   # pyulog prints its corruption notes
-            ulog = ULog(str(path), None if header_only else TOPICS, parse_header_only=header_only)
+            ulog = ULog(FilePrefix(path, size), None if header_only else TOPICS, parse_header_only=header_only)
     except ULogException as exc:
         raise ZgtoolError(f"{path}: not a readable ULog file: {exc}") from None
     except MemoryError:
