@@ -115,11 +115,16 @@ def read_ulog(path) -> FlightLog:
     meta = _meta(ulog, topics, used, t_us, origin, channels, dropped, mode_note, parser_output, nav_state)
     meta["channel_topics"] = {k: v for k, v in source.items() if k in channels}
     meta["acc_samples_dropped_nonincreasing"] = int((~keep).sum())
+    _note_what_changed(meta, channels, skipped, ulog, path)
+    return FlightLog(t_s, channels, mode, source=str(path), meta=meta)
+
+
+def _note_what_changed(meta: dict, channels: dict, skipped: dict | None, ulog, path: Path) -> None:
+    """+-inf -> NaN, the vehicle parameters, skipped actuator_outputs, and one-line notes on them."""
     meta["nonfinite_values"] = _inf_to_nan(channels)
     meta.update(_vehicle_meta(ulog, path))
     meta["actuator_outputs_skipped"] = skipped
     meta["reader_notes"] = _notes(skipped, meta)
-    return FlightLog(t_s, channels, mode, source=str(path), meta=meta)
 
 
 def vehicle_params_from_ulog(path) -> dict | None:
