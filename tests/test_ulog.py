@@ -617,3 +617,15 @@ def test_zero_filled_tail_reads_the_log_quickly(tmp_path):
     np.testing.assert_array_equal(a.t_s, b.t_s)
     assert a.names == b.names and list(a.mode) == list(b.mode)
     np.testing.assert_array_equal(a.stack(SERVO_CMD), b.stack(SERVO_CMD))
+
+
+def test_infinite_float_fields_read_as_nan(tmp_path):
+    """A float field holding +-inf (a dead sensor's sentinel or a damaged value) is no measurement."""
+    log = _mission_log()
+    volts = np.full(len(log), 50.0)
+    volts[[3, 9]] = [np.inf, -np.inf]
+    write_ulog(FlightLog(log.t_s, {**log.channels, "battery_v": volts}, log.mode), tmp_path / "b.ulg")
+    back = read_ulog(tmp_path / "b.ulg")
+    assert np.isnan(back["battery_v"][[3, 9]]).all() and np.all(np.delete(back["battery_v"], [3, 9]) == 50.0)
+    assert back.meta["nonfinite_values"] == {"battery_v": 2}
+    assert any("2 +-inf values read as NaN" in n for n in back.meta["reader_notes"])

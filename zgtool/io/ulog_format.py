@@ -208,6 +208,7 @@ _BASIC_TYPES = frozenset(("int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t",
 #: a few hundred fields, three levels deep.
 _MAX_FORMAT_DEPTH, _MAX_FORMAT_FIELDS = 32, 100_000
 
+
 #: No ULog message reaches further than this past its header's first byte (uint16 size + 3).
 _MAX_MESSAGE_SPAN = 3 + 0xFFFF
 
