@@ -34,14 +34,21 @@ def derived_figures(vehicle: Vehicle) -> dict:
 
 
 def vehicle_to_dict(vehicle: Vehicle) -> dict:
+    """``vehicle_mapping`` and the vehicle's source (what `zgtool vehicle --json` writes)."""
+    return {**vehicle_mapping(vehicle, empty_effects=True), "source": vehicle.source}
+
+
+def vehicle_mapping(vehicle: Vehicle, empty_effects: bool = False) -> dict:
+    """The vehicle in the TOML schema (SPEC 3): sections of keys, paths absolute, ``[effects]``
+    nested; ``zgtool.vehicle.load.vehicle_from_mapping`` reads it back (the ULog writer stores it
+    as parameters)."""
     out = {}
     for f in dataclasses.fields(vehicle):
         value = getattr(vehicle, f.name)
         if dataclasses.is_dataclass(value):
             out[f.name] = _section_to_dict(value)
-        elif f.name == "effects":
+        elif f.name == "effects" and (value or empty_effects):
             out["effects"] = {k: dict(v) for k, v in value.items()}
-    out["source"] = vehicle.source
     return out
 
 
