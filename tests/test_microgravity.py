@@ -235,10 +235,11 @@ def test_refusals():
     acc = z_only(np.zeros(100))
     with pytest.raises(ZgtoolError, match="Nyquist"):
         score_flight(t, acc, lowpass_hz=60.0)
-    t_gap = t.copy()
-    t_gap[50:] += 1.0
-    with pytest.raises(ZgtoolError, match="gap"):
-        score_flight(t_gap, acc, lowpass_hz=5.0)
+    # A dropout no longer refuses a flight (issue 12: it splits it, see test_gaps.py); only when
+    # no stretch between long gaps can hold the filter (15 samples for order 4) is it refused.
+    t_gap = (np.arange(24) * 0.01) + np.where(np.arange(24) >= 12, 1.0, 0.0)
+    with pytest.raises(ZgtoolError, match="no stretch between gaps"):
+        score_flight(t_gap, acc[:24], lowpass_hz=5.0)
     bad = acc.copy()
     bad[7, 1] = np.nan
     with pytest.raises(ZgtoolError, match="sample 8"):

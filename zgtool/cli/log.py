@@ -45,6 +45,13 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
         table.add_row(c.name, c.source, _fmt(c.rate_hz, ".1f"), f"{100 * c.valid_fraction:.1f}",
                       _fmt(c.first_s, ".3f"), _fmt(c.last_s, ".3f"))
     console.print(table)
+    g = s.gaps
+    if g.get("count"):
+        console.print(f"[yellow]sample gaps:[/yellow] {g['count']} (steps over {g['gap_factor']:g}x the median "
+                      f"{1e3 * g['median_step_s']:.3g} ms), longest {g['longest_s']:.3f} s, "
+                      f"{g['missing_s']:.3f} s missing in all")
+    else:
+        console.print("sample gaps: none")
     purposes = Table(title="Purposes (SPEC 4.1)")
     for col in ("purpose", "ready", "lacking", "incomplete (NaN)"):
         purposes.add_column(col)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated, List, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
@@ -18,6 +19,12 @@ class AccUnit(str, Enum):
     mps2 = "mps2"
     g = "g"
     mg = "mg"
+
+
+class TimeUnit(str, Enum):
+    s = "s"
+    ms = "ms"
+    us = "us"
 
 
 def register(app) -> None:
@@ -43,7 +50,15 @@ def report_command(
     acc_cols: Annotated[Optional[str], typer.Option("--acc-cols", help="Foreign table: the X,Y,Z acceleration "
                         "columns (names or 1-based numbers, comma-separated; default 2,3,4).")] = None,
     acc_unit: Annotated[Optional[AccUnit], typer.Option("--acc-unit", help="Foreign table: acceleration unit, "
-                        "m/s^2 (mps2), g or milli-g (mg).")] = None,
+                        "m/s^2 (mps2), g or milli-g (mg); default: the column names' unit, else the one the "
+                        "data read 1 g at rest in (said). A unit the data contradict is refused.")] = None,
+    time_unit: Annotated[Optional[TimeUnit], typer.Option("--time-unit", help="Foreign table: time column unit "
+                         "(s, ms, us); default: the column name's, else s. Checked on the sample interval.")] = None,
+    max_gap_s: Annotated[float, typer.Option("--max-gap-s", help="Sample gaps longer than this (s) split the "
+                         "flight: no window spans them, the filter does not run across them; shorter gaps are "
+                         "bridged and counted in each window's missing time.")] = 0.25,
+    start_s: Annotated[Optional[float], typer.Option("--start-s", help="Score data from this time (s) on.")] = None,
+    end_s: Annotated[Optional[float], typer.Option("--end-s", help="Score data up to this time (s).")] = None,
     json: JsonOpt = None,
     html: Annotated[Optional[Path], typer.Option("--html", help="Write a self-contained HTML report (figures "
                     "embedded; opens offline and on a phone).", dir_okay=False)] = None,
@@ -59,7 +74,9 @@ def report_command(
     veh = load_vehicle_opt(vehicle)
     result = build_report(logs, vehicle=veh, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                           required_s=required_s, time_col=time_col, acc_cols=acc_cols,
-                          acc_unit=None if acc_unit is None else acc_unit.value)
+                          acc_unit=None if acc_unit is None else acc_unit.value,
+                          time_unit=None if time_unit is None else time_unit.value,
+                          max_gap_s=max_gap_s, start_s=start_s, end_s=end_s)
     if len(result.flights) > 1:
         _print_comparison(result)
     for flight in result.flights:
@@ -85,7 +102,10 @@ def _print_flight(a) -> None:
             (f"best level held {s.required_s:g} s", claim_level(s.best_level_g_for_required_s, s.noise_floor_g)),
             ("total time under threshold", f"{s.total_under_threshold_s:.3f} s in {len(s.windows)} windows"),
             ("noise floor", f"{s.noise_floor_g:.2g} g (log); {a.noise_floor_vehicle_g:.2g} g (vehicle IMU spec)"),
-            ("low-pass", f"{s.lowpass_hz:g} Hz zero-phase" if s.lowpass_hz else "none")]
+            ("low-pass", f"{s.lowpass_hz:g} Hz zero-phase" if s.lowpass_hz else "none"),
+            ("sample gaps", _gap_text(s))]
+    if s.longest_window is not None and s.longest_window_missing_s():
+        rows.append(("missing inside the longest window", f"{s.longest_window_missing_s():.3f} s (bridged)"))
     for ax, d in s.per_axis.items():
         rows.append((f"axis {ax} longest window", f"{d['longest_window_s']:.3f} s"))
     for phase in ("boost", "braking"):
@@ -100,7 +120,18 @@ def _print_flight(a) -> None:
     console.print(table)
     for r in s.requirements:
         style = "yellow" if r["passed"] is None else ("green" if r["passed"] else "red")
-        console.print(f"[{style}]{r['verdict']}[/{style}]")
+        console.print(f"[{style}]{escape(r['verdict'])}[/{style}]")
+    for note in a.notes:
+        console.print(f"[yellow]warning:[/yellow] {escape(note)}")
+
+
+def _gap_text(s) -> str:
+    g = s.gaps
+    if not g["count"]:
+        return "none"
+    split = f"; {len(g['split_at'])} over {g['max_gap_s']:g} s split the flight" if g["split_at"] else ""
+    unscored = f"; {len(g['unscored'])} stretch(es) too short to filter left out" if g["unscored"] else ""
+    return f"{g['count']}, longest {g['longest_s']:.3f} s, {g['missing_s']:.3f} s missing{split}{unscored}"
 
 
 def _print_comparison(result) -> None:

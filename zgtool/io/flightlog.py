@@ -33,6 +33,46 @@ REQUIRED_FOR = {
     "geofence": POS,
 }
 
+#: A step longer than this many median sample intervals is a gap in the data (issue 12).
+GAP_FACTOR = 1.5
+
+
+@dataclass(frozen=True)
+class SampleGaps:
+    """Steps of a time base longer than ``GAP_FACTOR`` median intervals.
+
+    ``index[k]`` is the sample before gap k, so the gap runs from ``t[index]`` to ``t[index + 1]``;
+    ``missing_s`` is each gap's length less the one median interval a normal step takes.
+    """
+
+    index: np.ndarray
+    start_s: np.ndarray
+    end_s: np.ndarray
+    step_s: float
+
+    @property
+    def missing_s(self) -> np.ndarray:
+        return self.end_s - self.start_s - self.step_s
+
+    @property
+    def count(self) -> int:
+        return int(self.index.size)
+
+    def longest_s(self) -> float:
+        return float(np.max(self.end_s - self.start_s)) if self.count else 0.0
+
+    def to_list(self) -> list[dict]:
+        return [{"start_s": float(a), "end_s": float(b)} for a, b in zip(self.start_s, self.end_s)]
+
+
+def find_gaps(t_s: np.ndarray, factor: float = GAP_FACTOR) -> SampleGaps:
+    """The one gap finder: steps of ``t_s`` longer than ``factor`` times the median step."""
+    t = np.asarray(t_s, dtype=float)
+    dt = np.diff(t)
+    step = float(np.median(dt)) if dt.size else float("nan")
+    idx = np.flatnonzero(dt > factor * step) if dt.size else np.array([], dtype=int)
+    return SampleGaps(idx, t[idx], t[idx + 1], step)
+
 
 @dataclass(frozen=True, eq=False)
 class FlightLog:
@@ -96,6 +136,10 @@ class FlightLog:
     def rate_hz(self) -> float:
         """Median sample rate of the time base."""
         return float(1.0 / np.median(np.diff(self.t_s))) if len(self) > 1 else float("nan")
+
+    def gaps(self) -> SampleGaps:
+        """Sample gaps of the time base (:func:`find_gaps`)."""
+        return find_gaps(self.t_s)
 
     def stack(self, names: Iterable[str]) -> np.ndarray:
         """Columns ``names`` as an (N, k) array."""

@@ -17,7 +17,11 @@ import numpy as np
 import pandas as pd
 
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import REQUIRED_FOR, SERVO_CMD, STANDARD_CHANNELS, FlightLog
+from zgtool.io.flightlog import GAP_FACTOR, REQUIRED_FOR, SERVO_CMD, STANDARD_CHANNELS, FlightLog
+
+#: ULogs store values as float32: a command the CSV holds as 1899.99996 us reads 1900.0 there.
+#: The range check tolerates that rounding (float32 has a relative spacing of 2**-23 = 1.2e-7).
+RANGE_RELATIVE_TOLERANCE = 1.0e-6
 
 LOG_SUFFIXES = (".csv", ".ulg")
 
@@ -65,6 +69,7 @@ class LogSummary:
     nav_states: dict = field(default_factory=dict)
     servo_check: dict | None = None           # servo commands against the vehicle's command range
     notes: tuple[str, ...] = ()
+    gaps: dict = field(default_factory=dict)  # sample gaps of the time base (flightlog.find_gaps)
 
     @property
     def present(self) -> tuple[str, ...]:
@@ -83,7 +88,7 @@ class LogSummary:
                                      "incomplete": list(p.incomplete)} for p in self.purposes},
             "modes": {m: s for m, s in self.modes}, "mode_source": self.mode_source,
             "topics_used": dict(self.topics_used), "nav_states": {str(k): v for k, v in self.nav_states.items()},
-            "servo_check": self.servo_check, "notes": list(self.notes),
+            "servo_check": self.servo_check, "notes": list(self.notes), "gaps": dict(self.gaps),
         }
 
     def to_pandas(self) -> pd.DataFrame:
@@ -127,7 +132,15 @@ def summarize_log(log: FlightLog, vehicle=None) -> LogSummary:
         purposes=purposes, modes=_mode_durations(log),
         mode_source=meta.get("mode_source", "csv column 'mode'" if log.mode is not None else None),
         topics_used=dict(meta.get("topics_used", {})), nav_states=dict(meta.get("nav_states", {})),
-        servo_check=_servo_check(log, vehicle), notes=tuple(notes))
+        servo_check=_servo_check(log, vehicle), notes=tuple(notes), gaps=_gap_summary(log))
+
+
+def _gap_summary(log: FlightLog) -> dict:
+    """Count, longest and total missing time of the time base's gaps, and the gaps themselves."""
+    g = log.gaps()
+    return {"count": g.count, "longest_s": g.longest_s(), "missing_s": float(np.sum(g.missing_s)),
+            "median_step_s": g.step_s if np.isfinite(g.step_s) else None, "gap_factor": GAP_FACTOR,
+            "gaps": g.to_list()}
 
 
 def _channel_info(log: FlightLog, name: str, source: str, topic_rate: float | None) -> ChannelInfo:
@@ -156,7 +169,8 @@ def _servo_check(log: FlightLog, vehicle) -> dict | None:
     lo, hi = vehicle.servo.command_range_us
     cmds = log.stack(present)
     finite = np.isfinite(cmds)
-    outside = finite & ((cmds < lo) | (cmds > hi))
+    slack_lo, slack_hi = RANGE_RELATIVE_TOLERANCE * abs(lo), RANGE_RELATIVE_TOLERANCE * abs(hi)
+    outside = finite & ((cmds < lo - slack_lo) | (cmds > hi + slack_hi))
     return {"command_range_us": [float(lo), float(hi)],
             "fraction_outside": float(outside.sum() / max(finite.sum(), 1)),
             "min_us": float(np.nanmin(cmds)) if finite.any() else None,

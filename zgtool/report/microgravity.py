@@ -25,6 +25,8 @@ from scipy import ndimage, signal
 
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
+from zgtool.io.flightlog import SampleGaps, find_gaps
+from zgtool.report.verdict import noise_allowance_g, requirement_verdict
 
 DEFAULT_THRESHOLD_G = 1.0e-3
 DEFAULT_LOWPASS_HZ = 5.0
@@ -46,8 +48,9 @@ def curve_thresholds(threshold_g: float) -> np.ndarray:
 #: Time steps within this relative spread of the median are filtered as they are (the filter's
 #: frequency axis is then off by at most this fraction); wider spreads are resampled.
 JITTER_TOLERANCE = 0.02
-#: A step longer than this many median steps is a dropout: filtering across it would invent data.
-GAP_FACTOR = 5.0
+#: Gaps longer than this split a flight: no window spans them and the filter does not run across
+#: them; shorter gaps are bridged (issue 12). The glider dropout that hid in a 5.2-s window: 0.56 s.
+DEFAULT_MAX_GAP_S = 0.25
 #: Length of a stretch for the quiet-stretch noise estimate, and its percentile over stretches.
 NOISE_STRETCH_S = 1.0
 NOISE_PERCENTILE = 10.0
@@ -61,6 +64,7 @@ class Signals:
     raw_mps2: np.ndarray        # (N, 3), on the scored time base
     filtered_mps2: np.ndarray   # (N, 3), equal to raw_mps2 when the low-pass is off
     level_g: np.ndarray         # (N,)
+    segments: tuple = ()        # half-open index ranges between the gaps that split the flight
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,11 +95,23 @@ class MicrogravityScore:
     hypergravity: dict
     mode_summary: dict | None
     requirements: tuple[dict, ...]
+    gaps: dict
+    windows_missing_s: tuple[float, ...]
     signals: Signals = field(repr=False)
 
     @property
     def best_level_claim(self) -> str:
         return claim_level(self.best_level_g_for_required_s, self.noise_floor_g)
+
+    @property
+    def verdict(self) -> dict:
+        """The verdict on ``required_s`` (the scored requirement)."""
+        return next(r for r in self.requirements if r["required_s"] == self.required_s)
+
+    def longest_window_missing_s(self) -> float | None:
+        if self.longest_window is None:
+            return None
+        return self.windows_missing_s[self.windows.index(self.longest_window)]
 
     def to_dict(self) -> dict:
         def pair(p):
@@ -129,6 +145,12 @@ class MicrogravityScore:
             "hypergravity": self.hypergravity,
             "mode": self.mode_summary,
             "requirements": list(self.requirements),
+            "verdict": {True: "PASS", False: "FAIL", None: "NOT VERIFIABLE"}[self.verdict["passed"]],
+            "verdict_reason": self.verdict["verdict"],
+            "gaps": self.gaps["gaps"],
+            "gap_summary": {k: v for k, v in self.gaps.items() if k != "gaps"},
+            "windows_missing_s": list(self.windows_missing_s),
+            "longest_window_missing_s": self.longest_window_missing_s(),
         }
 
     def to_pandas(self):
@@ -136,7 +158,7 @@ class MicrogravityScore:
         import pandas as pd
 
         t, lev = self.signals.t_s, self.signals.level_g
-        starts, ends = find_windows(lev < self.threshold_g)
+        starts, ends = find_windows(lev < self.threshold_g, self.signals.segments or None)
         # Samples inside a window: start .. end-1, plus the end sample when the run reaches the
         # last sample of the log (it is then under the threshold too).
         stops = np.where(lev[ends] < self.threshold_g, ends + 1, ends)
@@ -147,7 +169,8 @@ class MicrogravityScore:
         csum = np.concatenate([[0.0], np.cumsum(lev)])
         mean = (csum[stops] - csum[starts]) / np.maximum(stops - starts, 1)
         return pd.DataFrame({"start_s": t[starts], "end_s": t[ends], "duration_s": t[ends] - t[starts],
-                             "max_level_g": peak, "mean_level_g": mean})
+                             "max_level_g": peak, "mean_level_g": mean,
+                             "missing_s": np.asarray(self.windows_missing_s, dtype=float)})
 
 
 def claim_level(level_g: float | None, floor_g: float) -> str:
@@ -161,10 +184,32 @@ def claim_level(level_g: float | None, floor_g: float) -> str:
 
 # --------------------------------------------------------------------------- conditioning
 
-def condition(t_s, acc_xyz_mps2, lowpass_hz: float):
-    """Validate, resample if needed, and low-pass: returns (t, raw, filtered, resampled, fs_hz)."""
-    t = np.asarray(t_s, dtype=float)
-    acc = np.asarray(acc_xyz_mps2, dtype=float)
+@dataclass(frozen=True, eq=False)
+class Conditioned:
+    """A log made ready to score: gap-free segments, each on its own (resampled) time base.
+
+    ``segments`` are half-open index ranges into the concatenated arrays; a window never crosses
+    from one segment into the next. ``unscored`` are stretches between long gaps too short for
+    the low-pass (their samples are left out). ``gaps`` are the input's sample gaps.
+    """
+
+    t_s: np.ndarray
+    raw_mps2: np.ndarray
+    filtered_mps2: np.ndarray
+    resampled: bool
+    fs_hz: float
+    segments: tuple[tuple[int, int], ...]
+    gaps: SampleGaps
+    max_gap_s: float
+    unscored: tuple[tuple[float, float], ...]
+
+    @property
+    def split_gaps(self) -> np.ndarray:
+        """Indices (into ``gaps``) of the gaps longer than ``max_gap_s``: where segments split."""
+        return np.flatnonzero(self.gaps.end_s - self.gaps.start_s > self.max_gap_s)
+
+
+def _validate(t: np.ndarray, acc: np.ndarray) -> None:
     if t.ndim != 1 or acc.shape != (t.size, 3):
         raise ZgtoolError(f"accelerations: need an (N, 3) array for N={t.size} times, got {acc.shape}")
     if t.size < 2:
@@ -175,31 +220,64 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float):
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise ZgtoolError(f"t_s: sample {int(np.flatnonzero(dt <= 0)[0]) + 2}: time is not strictly increasing")
-    step = float(np.median(dt))
-    fs = 1.0 / step
-    if not lowpass_hz:
-        return t, acc, acc, False, fs
-    if lowpass_hz < 0 or lowpass_hz >= fs / 2:
-        raise ZgtoolError(f"lowpass_hz: {lowpass_hz} Hz must be positive and under the Nyquist "
-                          f"frequency {fs / 2:.4g} Hz (0 disables the filter)")
-    gaps = np.flatnonzero(dt > GAP_FACTOR * step)
-    if gaps.size:
-        g = int(gaps[0])
-        raise ZgtoolError(f"t_s: sample {g + 2}: gap of {dt[g]:.4g} s (median step {step:.4g} s) at "
-                          f"t={t[g]:.6g} s; a low-pass cannot run across a dropout "
-                          "(use --lowpass-hz 0 or split the log)")
-    resampled = bool(np.max(np.abs(dt / step - 1.0)) > JITTER_TOLERANCE)
+
+
+def _filter_segment(t, acc, step, sos):
+    """One gap-free stretch: resampled onto an even grid when its steps spread (short gaps are
+    then bridged by linear interpolation), and low-passed. None when too short to filter."""
+    dt = np.diff(t)
+    resampled = bool(dt.size and np.max(np.abs(dt / step - 1.0)) > JITTER_TOLERANCE)
     if resampled:
         n = int(np.floor((t[-1] - t[0]) / step + 1e-9)) + 1
         grid = t[0] + step * np.arange(n)
         acc = np.column_stack([np.interp(grid, t, acc[:, i]) for i in range(3)])
         t = grid
-    sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs, output="sos")
     if t.size <= 3 * (2 * len(sos) + 1):
-        raise ZgtoolError(f"t_s: {t.size} samples are too few for the {lowpass_hz} Hz low-pass")
+        return None
     # Filtering contiguous rows is faster than along axis 0 of an (N, 3) array (no copies).
     filtered = signal.sosfiltfilt(sos, np.ascontiguousarray(acc.T), axis=-1).T
-    return t, acc, filtered, resampled, fs
+    return t, acc, filtered, resampled
+
+
+def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_MAX_GAP_S) -> Conditioned:
+    """Validate, split at gaps longer than ``max_gap_s``, resample and low-pass each segment."""
+    t = np.asarray(t_s, dtype=float)
+    acc = np.asarray(acc_xyz_mps2, dtype=float)
+    _validate(t, acc)
+    if not max_gap_s > 0 or not np.isfinite(max_gap_s):
+        raise ZgtoolError(f"max_gap_s: {max_gap_s} must be a positive number of seconds")
+    gaps = find_gaps(t)
+    step = gaps.step_s
+    fs = 1.0 / step
+    cuts = gaps.index[gaps.end_s - gaps.start_s > max_gap_s] + 1
+    bounds = list(zip([0, *cuts.tolist()], [*cuts.tolist(), t.size]))
+    if not lowpass_hz:
+        return Conditioned(t, acc, acc, False, fs, tuple(bounds), gaps, float(max_gap_s), ())
+    if lowpass_hz < 0 or lowpass_hz >= fs / 2:
+        raise ZgtoolError(f"lowpass_hz: {lowpass_hz} Hz must be positive and under the Nyquist "
+                          f"frequency {fs / 2:.4g} Hz (0 disables the filter)")
+    sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs, output="sos")
+    parts, unscored = [], []
+    for a, b in bounds:
+        seg = _filter_segment(t[a:b], acc[a:b], step, sos)
+        if seg is None:
+            unscored.append((float(t[a]), float(t[b - 1])))
+        else:
+            parts.append(seg)
+    if not parts and len(bounds) == 1:
+        raise ZgtoolError(f"t_s: {t.size} samples are too few for the {lowpass_hz} Hz low-pass")
+    if not parts:
+        raise ZgtoolError(f"t_s: no stretch between gaps longer than {max_gap_s:g} s has enough samples "
+                          f"for the {lowpass_hz} Hz low-pass (more than {3 * (2 * len(sos) + 1)} needed)")
+    if len(parts) == 1:
+        t_out, raw, filt, res = parts[0]
+        segs = ((0, t_out.size),)
+    else:
+        t_out, raw, filt = (np.concatenate([p[k] for p in parts]) for k in range(3))
+        ends = np.cumsum([p[0].size for p in parts])
+        segs = tuple(zip([0, *ends[:-1].tolist()], ends.tolist()))
+        res = any(p[3] for p in parts)
+    return Conditioned(t_out, raw, filt, bool(res), fs, segs, gaps, float(max_gap_s), tuple(unscored))
 
 
 def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
@@ -253,9 +331,15 @@ def noise_floor_from_data(t_s: np.ndarray, raw_mps2: np.ndarray, lowpass_hz: flo
 
 # --------------------------------------------------------------------------- window arithmetic
 
-def find_windows(under: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end sample indices of the maximal runs of True (end: first False, or last)."""
+def find_windows(under: np.ndarray, segments=None) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end sample indices of the maximal runs of True (end: first False, or the last
+    sample). With ``segments`` (half-open index ranges) a run also ends at its segment's last
+    sample: no window spans from one segment into the next."""
     under = np.asarray(under, dtype=bool)
+    if segments is not None and len(segments) > 1:
+        found = [find_windows(under[a:b]) for a, b in segments]
+        return (np.concatenate([s + a for (s, _), (a, _) in zip(found, segments)]).astype(int),
+                np.concatenate([e + a for (_, e), (a, _) in zip(found, segments)]).astype(int))
     if under.size == 0:
         return np.array([], dtype=int), np.array([], dtype=int)
     edges = np.diff(np.concatenate([[False], under, [False]]).astype(np.int8))
@@ -265,9 +349,9 @@ def find_windows(under: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return starts, ends
 
 
-def longest_window(t_s: np.ndarray, level_g: np.ndarray, threshold_g: float):
+def longest_window(t_s: np.ndarray, level_g: np.ndarray, threshold_g: float, segments=None):
     """(duration_s, (start_s, end_s) or None, starts, ends) at one threshold."""
-    starts, ends = find_windows(level_g < threshold_g)
+    starts, ends = find_windows(level_g < threshold_g, segments)
     if starts.size == 0:
         return 0.0, None, starts, ends
     dur = t_s[ends] - t_s[starts]
@@ -334,9 +418,27 @@ def best_level_for_duration(t_s: np.ndarray, level_g: np.ndarray, required_s: fl
     return float(peaks[i]), (float(t_s[i]), float(t_s[k[i]]))
 
 
-def duration_curve(t_s: np.ndarray, level_g: np.ndarray, thresholds_g=CURVE_THRESHOLDS_G) -> tuple[float, ...]:
+def segment_end_indices(t_s: np.ndarray, required_s: float, segments) -> list[np.ndarray]:
+    """:func:`required_end_index` within each segment (indices local to the segment)."""
+    return [required_end_index(t_s[a:b], required_s) for a, b in segments]
+
+
+def best_level_over_segments(t_s, level_g, required_s, segments, ks=None):
+    """:func:`best_level_for_duration` where a stretch may not cross from one segment into the
+    next: the smallest over the segments long enough."""
+    ks = segment_end_indices(t_s, required_s, segments) if ks is None else ks
+    best = (None, None)
+    for (a, b), k in zip(segments, ks):
+        b_seg, where = best_level_for_duration(t_s[a:b], level_g[a:b], required_s, k)
+        if b_seg is not None and (best[0] is None or b_seg < best[0]):
+            best = (b_seg, where)
+    return best
+
+
+def duration_curve(t_s: np.ndarray, level_g: np.ndarray, thresholds_g=CURVE_THRESHOLDS_G,
+                   segments=None) -> tuple[float, ...]:
     """Longest window against threshold."""
-    return tuple(longest_window(t_s, level_g, float(th))[0] for th in thresholds_g)
+    return tuple(longest_window(t_s, level_g, float(th), segments)[0] for th in thresholds_g)
 
 
 # --------------------------------------------------------------------------- the score
@@ -344,99 +446,130 @@ def duration_curve(t_s: np.ndarray, level_g: np.ndarray, thresholds_g=CURVE_THRE
 def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
                  lowpass_hz: float = DEFAULT_LOWPASS_HZ, required_s: float = DEFAULT_REQUIRED_S,
                  noise_floor_g: float | None = None, mode=None, *,
-                 requirements_s=SEED_REQUIREMENTS_S, curve_thresholds_g=None) -> MicrogravityScore:
+                 requirements_s=SEED_REQUIREMENTS_S, curve_thresholds_g=None,
+                 max_gap_s: float = DEFAULT_MAX_GAP_S, unverifiable: str | None = None) -> MicrogravityScore:
     """Score a flight from its time base (s) and (N, 3) specific force (m/s^2).
 
     ``noise_floor_g`` None: estimated from the log's quiet stretches (:func:`noise_floor_from_data`).
     ``mode`` (optional, SPEC 4.1 phase names per sample) labels boost and braking. Pass/fail is
-    given for ``required_s`` and for the seed's 4 s and 5 s (``requirements_s``).
+    given for ``required_s`` and for the seed's 4 s and 5 s (``requirements_s``). Gaps longer than
+    ``max_gap_s`` split the flight (no window spans them); ``unverifiable`` (why the sensor cannot
+    be trusted) makes every verdict NOT VERIFIABLE.
     """
     from zgtool.report import transients as tr
 
-    if not threshold_g > 0:
-        raise ZgtoolError(f"threshold_g: {threshold_g} must be positive")
-    if not required_s > 0:
-        raise ZgtoolError(f"required_s: {required_s} must be positive")
+    for name, value in (("threshold_g", threshold_g), ("required_s", required_s)):
+        if not (value > 0 and np.isfinite(value)):
+            raise ZgtoolError(f"{name}: {value} must be a positive finite number")
     lowpass_hz = float(lowpass_hz or 0.0)
+    if not np.isfinite(lowpass_hz):
+        raise ZgtoolError(f"lowpass_hz: {lowpass_hz} must be a finite number of Hz (0 disables the filter)")
     curve_thresholds_g = curve_thresholds(threshold_g) if curve_thresholds_g is None else curve_thresholds_g
     t0, acc0 = np.asarray(t_s, dtype=float), np.asarray(acc_xyz_mps2, dtype=float)
-    t, raw, filt, resampled, fs = condition(t0, acc0, lowpass_hz)
+    cond = condition(t0, acc0, lowpass_hz, max_gap_s)
+    t, raw, filt, segs = cond.t_s, cond.raw_mps2, cond.filtered_mps2, cond.segments
     level = np.sqrt(np.einsum("ij,ij->i", filt, filt)) / G0
-    longest, lw, starts, ends = longest_window(t, level, threshold_g)
-    k_req = required_end_index(t, required_s)
-    best, bw = best_level_for_duration(t, level, required_s, k_req)
-    enbw = filter_enbw_hz(lowpass_hz, fs)
+    longest, lw, starts, ends = longest_window(t, level, threshold_g, segs)
+    k_req = segment_end_indices(t, required_s, segs)
+    best, bw = best_level_over_segments(t, level, required_s, segs, k_req)
+    enbw = filter_enbw_hz(lowpass_hz, cond.fs_hz)
     if noise_floor_g is None:
         floor, floor_src = noise_floor_from_data(t0, acc0, lowpass_hz)
     else:
         floor, floor_src = float(noise_floor_g), "given"
-    per_axis = _per_axis(t, filt, threshold_g, required_s, k_req)
-    if mode is not None:
-        mode = np.asarray(mode, dtype=object)
-        if mode.shape != t0.shape:
-            raise ZgtoolError(f"mode: {mode.size} phases for {t0.size} samples")
-        if resampled:   # zero-order hold of the logged phase onto the resampled time base
-            mode = mode[np.clip(np.searchsorted(t0, t, side="right") - 1, 0, t0.size - 1)]
+    mode = _mode_on(t0, t, mode)
     win_idx = None
     if lw is not None:
         j = int(np.argmax(t[ends] - t[starts]))
         win_idx = (int(starts[j]), int(ends[j]))
-    inside, entry, exit_ = _window_details(t, raw, filt, level, threshold_g, win_idx, bool(lowpass_hz))
-    reqs = tuple(requirement_verdict(r, longest, threshold_g, floor, float(t[-1] - t[0]))
-                 for r in sorted({float(required_s), *map(float, requirements_s)}))
+    inside, entry, exit_ = _window_details(t, raw, filt, level, threshold_g, win_idx, bool(lowpass_hz), segs)
+    reqs = _requirements(t, level, segs, threshold_g, floor, enbw, sorted({float(required_s), *map(float, requirements_s)}),
+                         longest, unverifiable, {float(required_s): best})
     return MicrogravityScore(
         threshold_g=float(threshold_g), lowpass_hz=lowpass_hz, required_s=float(required_s),
-        sample_rate_hz=float(fs), resampled=resampled, duration_s=float(t[-1] - t[0]),
+        sample_rate_hz=float(cond.fs_hz), resampled=cond.resampled, duration_s=float(t[-1] - t[0]),
         longest_window_s=longest, longest_window=lw,
         windows=tuple(zip(t[starts].tolist(), t[ends].tolist())),
         total_under_threshold_s=float(np.sum(t[ends] - t[starts])),
         best_level_g_for_required_s=best, best_level_window=bw,
         noise_floor_g=floor, noise_floor_source=floor_src, filter_enbw_hz=enbw,
         curve_thresholds_g=tuple(float(x) for x in curve_thresholds_g),
-        curve_longest_s=duration_curve(t, level, curve_thresholds_g),
-        per_axis=per_axis, inside=inside, entry=entry, exit=exit_,
+        curve_longest_s=duration_curve(t, level, curve_thresholds_g, segs),
+        per_axis=_per_axis(t, filt, threshold_g, required_s, segs, k_req), inside=inside, entry=entry, exit=exit_,
         hypergravity=tr.hypergravity(t, level, win_idx, mode),
         mode_summary=tr.mode_summary(t, level, mode, threshold_g), requirements=reqs,
-        signals=Signals(t, raw, filt, level))
+        gaps=_gap_report(cond), windows_missing_s=_missing_in_windows(t[starts], t[ends], cond),
+        signals=Signals(t, raw, filt, level, segs))
 
 
-def _per_axis(t, filt, threshold_g, required_s, k_req) -> dict:
+def _mode_on(t0: np.ndarray, t: np.ndarray, mode):
+    """The logged phases on the scored time base (zero-order hold when it was resampled or cut)."""
+    if mode is None:
+        return None
+    mode = np.asarray(mode, dtype=object)
+    if mode.shape != t0.shape:
+        raise ZgtoolError(f"mode: {mode.size} phases for {t0.size} samples")
+    if t.shape == t0.shape and np.array_equal(t, t0):
+        return mode
+    return mode[np.clip(np.searchsorted(t0, t, side="right") - 1, 0, t0.size - 1)]
+
+
+def _requirements(t, level, segs, threshold_g, floor, enbw, durations, longest, unverifiable, known) -> tuple:
+    """One verdict per required duration; the best level held is computed per duration."""
+    out = []
+    longest_segment_s = max(float(t[b - 1] - t[a]) for a, b in segs)
+    for r in durations:
+        best = known[r] if r in known else best_level_over_segments(t, level, r, segs)[0]
+        out.append(requirement_verdict(r, longest, threshold_g, floor, longest_segment_s, best_level_g=best,
+                                       allowance_g=noise_allowance_g(floor, enbw, r), unverifiable=unverifiable))
+    return tuple(out)
+
+
+def _gap_report(cond: Conditioned) -> dict:
+    """The input's sample gaps, which of them split the flight, and what could not be scored."""
+    g = cond.gaps
+    split = cond.split_gaps
+    return {"gaps": g.to_list(), "count": g.count, "longest_s": g.longest_s(),
+            "missing_s": float(np.sum(g.missing_s)), "median_step_s": g.step_s, "max_gap_s": cond.max_gap_s,
+            "split_at": [[float(g.start_s[i]), float(g.end_s[i])] for i in split],
+            "segments": len(cond.segments), "unscored": [list(u) for u in cond.unscored]}
+
+
+def _missing_in_windows(w0: np.ndarray, w1: np.ndarray, cond: Conditioned) -> tuple[float, ...]:
+    """Time missing inside each window: the bridged gaps' overlap with it, less one median step."""
+    g = cond.gaps
+    short = np.setdiff1d(np.arange(g.count), cond.split_gaps)
+    g0, g1, step = g.start_s[short], g.end_s[short], g.step_s
+    if g0.size == 0:
+        return tuple(0.0 for _ in w0)
+    out = []
+    for a, b in zip(w0, w1):
+        i, j = int(np.searchsorted(g1, a, side="right")), int(np.searchsorted(g0, b, side="left"))
+        overlap = np.minimum(g1[i:j], b) - np.maximum(g0[i:j], a)
+        out.append(float(np.sum(np.maximum(overlap - step, 0.0))))
+    return tuple(out)
+
+
+def _per_axis(t, filt, threshold_g, required_s, segs, k_req) -> dict:
     """Each axis alone: |f_i| / g0 scored like the level."""
     out = {}
     for i, ax in enumerate(("x", "y", "z")):
         lev_i = np.abs(filt[:, i]) / G0
-        d_i, w_i, _, _ = longest_window(t, lev_i, threshold_g)
-        b_i, _ = best_level_for_duration(t, lev_i, required_s, k_req)
+        d_i, w_i, _, _ = longest_window(t, lev_i, threshold_g, segs)
+        b_i, _ = best_level_over_segments(t, lev_i, required_s, segs, k_req)
         out[ax] = {"longest_window_s": d_i, "longest_window": None if w_i is None else list(w_i),
                    "best_level_g_for_required_s": b_i}
     return out
 
 
-def _window_details(t, raw, filt, level, threshold_g, win_idx, filtered: bool):
+def _window_details(t, raw, filt, level, threshold_g, win_idx, filtered: bool, segs):
     """In-window statistics and the entry and exit transients of the longest window."""
     from zgtool.report import transients as tr
 
     if win_idx is None:
         return None, None, None
+    a, b = next((a, b) for a, b in segs if a <= win_idx[0] < b)
     sl = tr.window_slice(level, threshold_g, *win_idx)
     return (tr.window_statistics(raw, filt, level, sl, filtered=filtered),
-            tr.transition(t, level, filt, threshold_g, win_idx[0], "entry"),
-            tr.transition(t, level, filt, threshold_g, win_idx[1], "exit"))
-
-
-def requirement_verdict(required_s: float, longest_s: float, threshold_g: float, floor_g: float,
-                        duration_s: float) -> dict:
-    """Pass/fail in words for one duration requirement at the scored threshold."""
-    head = f"{required_s:g} s at {threshold_g:.3g} g"
-    if threshold_g < floor_g:
-        passed = None
-        text = (f"NOT VERIFIABLE ({head}): the threshold is below the sensor noise floor "
-                f"{floor_g:.2g} g; longest window measured {longest_s:.3f} s")
-    elif longest_s >= required_s:
-        passed = True
-        text = f"PASS ({head}): longest window {longest_s:.3f} s, margin {longest_s - required_s:+.3f} s"
-    else:
-        passed = False
-        short = "; the log itself is shorter" if duration_s < required_s else ""
-        text = f"FAIL ({head}): longest window {longest_s:.3f} s, short by {required_s - longest_s:.3f} s{short}"
-    return {"required_s": required_s, "threshold_g": threshold_g, "passed": passed, "verdict": text}
+            tr.transition(t, level, filt, threshold_g, win_idx[0], "entry", bounds=(a, b - 1)),
+            tr.transition(t, level, filt, threshold_g, win_idx[1], "exit", bounds=(a, b - 1)))

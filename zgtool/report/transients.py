@@ -51,7 +51,7 @@ def _jerk(t_s: np.ndarray, filtered_mps2: np.ndarray, lo: int, hi: int) -> float
 
 
 def transition(t_s: np.ndarray, level_g: np.ndarray, filtered_mps2: np.ndarray, threshold_g: float,
-               edge: int, side: str) -> dict | None:
+               edge: int, side: str, bounds: tuple[int, int] | None = None) -> dict | None:
     """Entry (side='entry', edge = window's first sample) or exit (side='exit', edge = window's
     end sample) transient.
 
@@ -61,19 +61,21 @@ def transition(t_s: np.ndarray, level_g: np.ndarray, filtered_mps2: np.ndarray, 
     the entry (after the exit) to zero; for a zero-phase filter the half-amplitude point of a
     filtered step is the step's own time, so on a clean step this is the window length the
     filter costs. None when the reference level is not above the threshold (no step there).
+    ``bounds`` (first, last sample of the gap-free segment holding the window; default the whole
+    log): the transient is looked for inside it, never across a gap.
     """
-    n = t_s.size
+    first, last = (0, t_s.size - 1) if bounds is None else bounds
     if side == "entry":
-        if edge == 0:
+        if edge == first:
             return None
-        lo = int(np.searchsorted(t_s, t_s[edge] - TRANSIENT_LOOK_S, side="left"))
+        lo = max(first, int(np.searchsorted(t_s, t_s[edge] - TRANSIENT_LOOK_S, side="left")))
         hi = edge
         ref = float(level_g[lo])
     else:
-        if edge >= n - 1 and level_g[edge] < threshold_g:
+        if edge >= last and level_g[edge] < threshold_g:
             return None
         lo = edge
-        hi = int(np.searchsorted(t_s, t_s[edge] + TRANSIENT_LOOK_S, side="right")) - 1
+        hi = min(last, int(np.searchsorted(t_s, t_s[edge] + TRANSIENT_LOOK_S, side="right")) - 1)
         ref = float(level_g[hi])
     seg = level_g[lo:hi + 1]
     out = {"step_g": ref, "peak_g": float(seg.max()), "settling_time_s": None, "half_amplitude_t_s": None,
