@@ -136,3 +136,33 @@ def test_usage_errors_exit_2():
     assert _run("log", "info").exit_code == 2
     assert _run("log", "convert", GOLDEN).exit_code == 2
     assert _run("log", "info", GOLDEN, "--no-such-option").exit_code == 2
+
+
+def _figures(output: str) -> list[str]:
+    """The summary figures `log info` prints: the header's counts and times, servo range, gaps."""
+    text = " ".join(output.split())
+    head = text[text.index("format"):text.index("time base")].split(",", 1)[1]
+    servo = text[text.index("servo commands"):text.index(" us", text.index("outside")) + 3]
+    gaps = text[text.index("sample gaps"):].split(" purpose")[0].split("┏")[0]
+    return [head, servo, gaps]
+
+
+def test_info_same_figures_for_ulog_and_csv_of_one_flight(tmp_path, rng):
+    # Issue 11 item 4: a command of 1899.99996 us (what a CSV keeps) is 1900.0 in float32 (what a
+    # ULog keeps); the 1100..1900 us range check must not call it outside in one and not the other.
+    log = _bench_csv(tmp_path / "b.csv", rng)
+    ch = dict(log.channels)
+    ch["servo_cmd_us_3"] = np.where(np.arange(len(log)) < 100, 1899.99996, 1100.00004)
+    one = FlightLog(log.t_s, ch, log.mode, source="one")
+    csv, ulg = tmp_path / "one.csv", tmp_path / "one.ulg"
+    write_csv_log(one, csv)
+    from zgtool.io import write_log
+
+    write_log(one, ulg)
+    assert np.float32(1899.99996) == np.float32(1900.0)         # the rounding this is about
+    outs = [_run("log", "info", p, "--json", tmp_path / f"{p.suffix[1:]}.json") for p in (csv, ulg)]
+    assert all(r.exit_code == 0 for r in outs), [r.output for r in outs]
+    d_csv, d_ulg = (json.loads((tmp_path / f"{s}.json").read_text()) for s in ("csv", "ulg"))
+    assert d_csv["servo_check"]["fraction_outside"] == d_ulg["servo_check"]["fraction_outside"] == 0.0
+    assert _figures(outs[0].output) == _figures(outs[1].output)
+    assert "0.0 % outside" in _figures(outs[1].output)[1]

@@ -72,7 +72,8 @@ def _load_foreign(path: Path, time_col, acc_cols, acc_unit, time_unit) -> Flight
     tcol = str(raw.meta.get("time_col", time_col or "1"))
     acols = [str(c) for c in raw.meta.get("acc_cols", ACC)]
     try:
-        t_unit, t_note = resolve_time_unit(raw.t_s, *stated_unit(time_unit, "--time-unit", [tcol], TIME_NAME_UNITS), tcol)
+        t_stated = stated_unit(time_unit, "--time-unit", [tcol], TIME_NAME_UNITS)
+        t_unit, t_note = resolve_time_unit(raw.t_s, *t_stated, tcol)
         acc_raw = raw.stack(ACC)
         a_unit, a_note = resolve_acc_unit(raw.t_s * TIME_UNIT_TO_S[t_unit], acc_raw,
                                           *stated_unit(acc_unit, "--acc-unit", acols, ACC_NAME_UNITS), acols[0])
