@@ -53,7 +53,8 @@ def report_command(
                         "m/s^2 (mps2), g or milli-g (mg); default: the column names' unit, else the one the "
                         "data read 1 g at rest in (said). A unit the data contradict is refused.")] = None,
     time_unit: Annotated[Optional[TimeUnit], typer.Option("--time-unit", help="Foreign table: time column unit "
-                         "(s, ms, us); default: the column name's, else s. Checked on the sample interval.")] = None,
+                         "(s, ms, us); default: the column name's, else s unless the sample interval says "
+                         "otherwise (said). Checked on the sample interval.")] = None,
     max_gap_s: Annotated[float, typer.Option("--max-gap-s", help="Sample gaps longer than this (s) split the "
                          "flight: no window spans them, the filter does not run across them; shorter gaps are "
                          "bridged and counted in each window's missing time.")] = 0.25,

@@ -8,6 +8,12 @@ Window arithmetic (the contract): a window is a maximal run of samples whose lev
 threshold; it runs from its first sample under the threshold to the first sample at or above it
 (or to the last sample of the log), and its duration is the difference of those two times.
 
+Gaps (issue 12; a step over 1.5 median intervals, ``zgtool.io.flightlog.find_gaps``): a gap
+longer than ``max_gap_s`` splits the flight into segments; each is filtered on its own and a
+window ends at its segment's last sample, so no window spans such a gap. Shorter gaps are bridged
+(linear interpolation onto the even grid the filter needs) and each window states the time it
+lacks (``windows_missing_s``). The verdicts are :mod:`zgtool.report.verdict`'s.
+
 ``best_level_g_for_required_s`` is B = min over start samples i of max(level[i .. k(i)-1]), with
 k(i) the first sample at least ``required_s`` after i. It is exactly dual to the windows: the
 longest window at threshold thr lasts at least ``required_s`` if and only if thr > B.
@@ -49,6 +55,10 @@ def curve_thresholds(threshold_g: float) -> np.ndarray:
         return CURVE_THRESHOLDS_G
     return np.concatenate([np.logspace(np.log10(top), -1.0, int(np.ceil(10 * np.log10(top / 0.1))) + 1)[:-1],
                            CURVE_THRESHOLDS_G])
+#: Bounds on the options: above 10 g nothing is microgravity; under 0.01 Hz the order-4 filter's
+#: coefficients lose their precision in float64 at kHz rates (its DC gain drifts by 1e-6 and worse).
+MAX_THRESHOLD_G = 10.0
+MIN_LOWPASS_HZ = 0.01
 #: Time steps within this relative spread of the median are filtered as they are (the filter's
 #: frequency axis is then off by at most this fraction); wider spreads are resampled.
 JITTER_TOLERANCE = 0.02
@@ -353,9 +363,12 @@ def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
     for name, value in (("threshold_g", threshold_g), ("required_s", required_s)):
         if not (value > 0 and np.isfinite(value)):
             raise ZgtoolError(f"{name}: {value} must be a positive finite number")
+    if threshold_g > MAX_THRESHOLD_G:
+        raise ZgtoolError(f"threshold_g: {threshold_g} g is over {MAX_THRESHOLD_G:g} g, no microgravity threshold")
     lowpass_hz = float(lowpass_hz or 0.0)
-    if not np.isfinite(lowpass_hz):
-        raise ZgtoolError(f"lowpass_hz: {lowpass_hz} must be a finite number of Hz (0 disables the filter)")
+    if not np.isfinite(lowpass_hz) or 0 < lowpass_hz < MIN_LOWPASS_HZ:
+        raise ZgtoolError(f"lowpass_hz: {lowpass_hz} must be 0 (no filter) or a cutoff of at least "
+                          f"{MIN_LOWPASS_HZ:g} Hz")
     curve_thresholds_g = curve_thresholds(threshold_g) if curve_thresholds_g is None else curve_thresholds_g
     t0, acc0 = np.asarray(t_s, dtype=float), np.asarray(acc_xyz_mps2, dtype=float)
     cond = condition(t0, acc0, lowpass_hz, max_gap_s)
