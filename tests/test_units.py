@@ -198,3 +198,20 @@ def test_noise_allowance_and_the_verdict_boundaries():
     assert requirement_verdict(**common, best_level_g=1e-3 + 1.01 * allow, allowance_g=allow)["passed"] is False
     v = requirement_verdict(**{**common, "floor_g": 1e-4, "longest_s": 4.5}, best_level_g=8e-4, allowance_g=3e-4)
     assert v["passed"] is True and "margin +0.500 s" in v["verdict"]
+
+
+@pytest.mark.parametrize("column, value, expect", [("acc_x_mps2", "1e308", "beyond any accelerometer's range"),
+                                                   ("acc_y_mps2", "1e300", "beyond any accelerometer's range")])
+def test_absurd_readings_refused_in_one_line(tmp_path, rng, column, value, expect):
+    t, acc = _drop_g(rng)
+    p = tmp_path / "f.csv"
+    log = FlightLog(t, dict(zip(ACC, acc.T * G0)), source=str(p))
+    write_log(log, p)
+    lines = p.read_text().splitlines()
+    head = lines[0].split(",")
+    row = lines[500].split(",")
+    row[head.index(column)] = value
+    lines[500] = ",".join(row)
+    p.write_text("\n".join(lines) + "\n")
+    _one_line_error(_run("report", p), "sample 500", expect)
+    assert "Warning" not in _run("report", p).stderr

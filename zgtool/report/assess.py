@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from zgtool.report.microgravity import (DEFAULT_LOWPASS_HZ, DEFAULT_MAX_GAP_S, MicrogravityScore,
-                                          noise_floor_from_density, score_flight)
+                                          noise_floor_from_density, score_flight, validate_samples)
 from zgtool.report.sanity import (ACC_NAME_UNITS, ACC_UNIT_TO_MPS2, TIME_NAME_UNITS, TIME_UNIT_TO_S,
                                   accelerometer_problem, resolve_acc_unit, resolve_time_unit, stated_unit)
 from zgtool.report.spectra import BandSpectrum, band_rms
@@ -56,8 +56,9 @@ def load_flight(path: str | Path, time_col: str | None = None, acc_cols: Sequenc
                           "and --acc-unit)") from None
     log.require("report")
     try:
-        notes = [resolve_time_unit(log.t_s, "s", "named t_s" if log.meta.get("format") == "csv"
-                                   else "the log's timestamps", "t_s")[1] if len(log) > 1 else None,
+        validate_samples(log.t_s, log.stack(ACC))
+        who = "named t_s" if log.meta.get("format") == "csv" else "the log's timestamps"
+        notes = [resolve_time_unit(log.t_s, "s", who, "t_s")[1],
                  resolve_acc_unit(log.t_s, log.stack(ACC), "mps2", "the SI channel names", ACC[0])[1]]
     except ZgtoolError as exc:
         raise ZgtoolError(f"{log.source}: {exc}") from None
@@ -72,6 +73,7 @@ def _load_foreign(path: Path, time_col, acc_cols, acc_unit, time_unit) -> Flight
     tcol = str(raw.meta.get("time_col", time_col or "1"))
     acols = [str(c) for c in raw.meta.get("acc_cols", ACC)]
     try:
+        validate_samples(raw.t_s, raw.stack(ACC), max_abs=np.inf)    # in file units: range checked once scaled
         t_stated = stated_unit(time_unit, "--time-unit", [tcol], TIME_NAME_UNITS)
         t_unit, t_note = resolve_time_unit(raw.t_s, *t_stated, tcol)
         acc_raw = raw.stack(ACC)
@@ -108,6 +110,7 @@ def assess_log(log: FlightLog, vehicle=None, threshold_g: float | None = None,
     required_s = vehicle.mission.required_duration_s if required_s is None else required_s
     log = _time_slice(log, start_s, end_s)
     acc = log.stack(ACC)
+    validate_samples(log.t_s, acc)
     problem = accelerometer_problem(log.t_s, acc, ACC)
     score = score_flight(log.t_s, acc, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                          required_s=required_s, noise_floor_g=noise_floor_g, mode=log.mode,

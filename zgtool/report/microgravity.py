@@ -58,6 +58,8 @@ def curve_thresholds(threshold_g: float) -> np.ndarray:
 #: Bounds on the options: above 10 g nothing is microgravity; under 0.01 Hz the order-4 filter's
 #: coefficients lose their precision in float64 at kHz rates (its DC gain drifts by 1e-6 and worse).
 MAX_THRESHOLD_G = 10.0
+#: Shock accelerometers reach 1e5 g; a larger reading is not a measurement (and its square overflows).
+MAX_ACC_MPS2 = 1.0e6
 MIN_LOWPASS_HZ = 0.01
 #: Time steps within this relative spread of the median are filtered as they are (the filter's
 #: frequency axis is then off by at most this fraction); wider spreads are resampled.
@@ -223,14 +225,24 @@ class Conditioned:
         return np.flatnonzero(self.gaps.end_s - self.gaps.start_s > self.max_gap_s)
 
 
-def _validate(t: np.ndarray, acc: np.ndarray) -> None:
+def validate_samples(t: np.ndarray, acc: np.ndarray, max_abs: float | None = None) -> None:
+    """Refuse what cannot be scored: shapes, fewer than two samples, non-finite values, readings
+    over ``max_abs`` (default MAX_ACC_MPS2), time not strictly increasing."""
+    max_abs = MAX_ACC_MPS2 if max_abs is None else max_abs
     if t.ndim != 1 or acc.shape != (t.size, 3):
         raise ZgtoolError(f"accelerations: need an (N, 3) array for N={t.size} times, got {acc.shape}")
     if t.size < 2:
         raise ZgtoolError("t_s: need at least two samples to score a flight")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(acc))):
-        row = int(np.flatnonzero(~(np.isfinite(t) & np.all(np.isfinite(acc), axis=1)))[0])
+    if not np.all(np.isfinite(t)):
+        raise ZgtoolError(f"t_s: sample {int(np.flatnonzero(~np.isfinite(t))[0]) + 1}: not a finite number")
+    if not np.all(np.isfinite(acc)):
+        row = int(np.flatnonzero(~np.all(np.isfinite(acc), axis=1))[0])
         raise ZgtoolError(f"acc: sample {row + 1}: not a finite number")
+    big = np.abs(acc) > max_abs
+    if big.any():
+        row, col = (int(i[0]) for i in np.nonzero(big))
+        raise ZgtoolError(f"acc: sample {row + 1}: {acc[row, col]:.3g} m/s^2 on axis {'xyz'[col]} is beyond "
+                          f"any accelerometer's range ({max_abs:g} m/s^2)")
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise ZgtoolError(f"t_s: sample {int(np.flatnonzero(dt <= 0)[0]) + 2}: time is not strictly increasing")
@@ -257,7 +269,7 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_M
     """Validate, split at gaps longer than ``max_gap_s``, resample and low-pass each segment."""
     t = np.asarray(t_s, dtype=float)
     acc = np.asarray(acc_xyz_mps2, dtype=float)
-    _validate(t, acc)
+    validate_samples(t, acc)
     if not max_gap_s > 0 or not np.isfinite(max_gap_s):
         raise ZgtoolError(f"max_gap_s: {max_gap_s} must be a positive number of seconds")
     gaps = find_gaps(t)

@@ -44,6 +44,12 @@ TIME_NAME_UNITS = [(re.compile(r"(_ms|\(ms\))\s*$", re.I), "ms"), (re.compile(r"
               (re.compile(r"(_s|\(s\))\s*$", re.I), "s")]
 
 
+def magnitude(acc: np.ndarray) -> np.ndarray:
+    """|a| per sample; absurd values overflow to inf quietly (the scorer refuses them in one line)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return np.linalg.norm(acc, axis=1)
+
+
 def unit_from_names(columns, patterns) -> tuple[str | None, str | None]:
     """(unit, column) that the column names state; refused when they disagree among themselves."""
     found = {}
@@ -75,8 +81,9 @@ def rest_level(t_s: np.ndarray, magnitude: np.ndarray) -> tuple[float, float] | 
         m = magnitude[sel]
         if m.size < 8 or t_s[-1] - t_s[0] < 3 * REST_STRETCH_S:
             continue
-        med = float(np.median(m))
-        spread = float(np.std(m)) / med if med > 0 else np.inf
+        with np.errstate(all="ignore"):     # inf from absurd values: not steady, refused later
+            med = float(np.median(m))
+            spread = float(np.std(m)) / med if 0 < med < np.inf else np.inf
         if spread < REST_SPREAD and (best is None or spread < best[2]):
             best = (med, float(t_s[sel][0]), spread)
     return None if best is None else best[:2]
@@ -97,7 +104,7 @@ def resolve_acc_unit(t_s, acc_raw: np.ndarray, stated: str | None, stated_by: st
     read over 2 g) is refused; where only the median disagrees (a log mostly in free fall?) it is
     warned. Unstated, the unit the data look like is used and said; m/s^2 when they cannot tell.
     """
-    ref, where, band = _reference_level(np.asarray(t_s), np.linalg.norm(acc_raw, axis=1))
+    ref, where, band = _reference_level(np.asarray(t_s), magnitude(acc_raw))
     level = {u: ref * f / G0 for u, f in ACC_UNIT_TO_MPS2.items()}
     fits = [u for u in ACC_UNIT_TO_MPS2 if band[0] <= level[u] <= band[1]]
     strong = where != "median" or (stated is not None and level[stated] > band[1])
@@ -148,7 +155,7 @@ def accelerometer_problem(t_s: np.ndarray, acc_mps2: np.ndarray, names=("x", "y"
         clip = _clipped_at(ch)
         if clip is not None:
             return f"field '{name}': clipped at {clip[0]:.6g} m/s^2 ({clip[1]} samples held there)"
-    rest = rest_level(t_s, np.linalg.norm(acc_mps2, axis=1))
+    rest = rest_level(t_s, magnitude(acc_mps2))
     if rest is not None and not REST_BAND_G[0] <= rest[0] / G0 <= REST_BAND_G[1]:
         return (f"the log sits still at t={rest[1]:.3g} s reading {rest[0] / G0:.3g} g; an accelerometer "
                 f"at rest reads 1 g ({REST_BAND_G[0]:g}..{REST_BAND_G[1]:g} g accepted)")
