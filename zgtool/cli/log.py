@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
@@ -35,7 +36,7 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
     from zgtool.io.loginfo import log_info
 
     s = log_info(file, load_vehicle_opt(vehicle))
-    console.print(f"[bold]{s.source}[/bold]  format {s.format}, {s.samples} samples, "
+    console.print(f"[bold]{escape(s.source)}[/bold]  format {s.format}, {s.samples} samples, "
                   f"{s.duration_s:.3f} s (t_s {s.t_start_s:.3f} .. {s.t_end_s:.3f}), time base {s.rate_hz:.2f} Hz")
     table = Table(title="Channels")
     for col, just in (("channel", "left"), ("source", "left"), ("rate Hz", "right"), ("valid %", "right"),
@@ -71,7 +72,7 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
                       f"{100 * sc['fraction_outside']:.1f} % outside the vehicle range "
                       f"{sc['command_range_us'][0]:.0f}..{sc['command_range_us'][1]:.0f} us")
     for note in s.notes:
-        console.print(f"[yellow]note:[/yellow] {note}")
+        console.print(f"[yellow]note:[/yellow] {escape(note)}")
     write_json_opt(json, s.to_dict())
 
 
@@ -91,6 +92,6 @@ def convert_command(
     load_vehicle_opt(vehicle)
     refuse_overwrite_input([input, vehicle], [output])
     r = convert_log(input, output)
-    console.print(f"wrote {r.output}: {r.samples} samples, {r.duration_s:.3f} s, "
+    console.print(f"wrote {escape(r.output)}: {r.samples} samples, {r.duration_s:.3f} s, "
                   f"{len(r.channels)} channels{', modes' if r.has_mode else ''}")
     write_json_opt(json, r.to_dict())

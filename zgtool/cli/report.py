@@ -87,14 +87,14 @@ def report_command(
         from zgtool.report.html import write_html
 
         write_html(result, html)
-        console.print(f"HTML report written to {html}")
+        console.print(f"HTML report written to {escape(str(html))}")
 
 
 def _print_flight(a) -> None:
     from zgtool.report.microgravity import claim_level
 
     s = a.score
-    table = Table(title=f"Microgravity: {a.source}")
+    table = Table(title=f"Microgravity: {escape(a.source)}")
     table.add_column("figure of merit")
     table.add_column("value", justify="right")
     lw = "" if s.longest_window is None else f"  ({s.longest_window[0]:.3f} to {s.longest_window[1]:.3f} s)"
@@ -152,4 +152,4 @@ def _print_comparison(result) -> None:
         table.add_row(LABELS[name], *[fmt(v) for v in values], fmt(r["median"]), fmt(r["range"]), fmt(r["iqr"]))
     console.print(table)
     for k, f in enumerate(result.flights):
-        console.print(f"#{k + 1}: {f.source}")
+        console.print(f"#{k + 1}: {escape(f.source)}")

@@ -46,7 +46,7 @@ def requirement_verdict(required_s: float, longest_s: float, threshold_g: float,
     if unverifiable:
         passed, why = None, f"{unverifiable}; {measured}"
     elif best_level_g is None and duration_s < required_s:
-        passed, why = False, f"{measured}; the log itself ({duration_s:.3f} s scored) is shorter"
+        passed, why = False, f"{measured}; the longest stretch scored ({duration_s:.3f} s, between gaps) is shorter"
     elif best_level_g is not None and best_level_g > threshold_g + allowance_g:
         passed = False
         why = (f"best level held {required_s:g} s is {best_level_g:.3g} g, above the threshold by more "
