@@ -31,7 +31,7 @@ from scipy import signal
 
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import SampleGaps, find_gaps
+from zgtool.io.flightlog import GAP_FACTOR, SampleGaps, find_gaps
 from zgtool.report.verdict import noise_allowance_g, requirement_verdict
 # The window arithmetic lives in its own module; its names are part of this module's face.
 from zgtool.report.windows import (best_level_for_duration, best_level_over_segments, duration_curve,  # noqa: F401
@@ -348,7 +348,12 @@ def noise_floor_from_data(t_s: np.ndarray, raw_mps2: np.ndarray, lowpass_hz: flo
         n_str, n_per = 1, n - 1
     d = np.diff(raw_mps2[: n_str * n_per + 1], axis=0).reshape(n_str, n_per, 3)
     var_total = (d.var(axis=1) / 2.0).sum(axis=1)
-    k = int(np.argsort(var_total)[int(np.floor(NOISE_PERCENTILE / 100.0 * (n_str - 1)))])
+    # A difference across a sample gap is not the noise's: stretches holding one are left out
+    # (unless every stretch does).
+    dt = np.diff(t_s[: n_str * n_per + 1]).reshape(n_str, n_per)
+    clean = np.flatnonzero(~np.any(dt > GAP_FACTOR / fs, axis=1))
+    cand = clean if clean.size else np.arange(n_str)
+    k = int(cand[np.argsort(var_total[cand])[int(np.floor(NOISE_PERCENTILE / 100.0 * (cand.size - 1)))]])
     density2 = var_total[k] / (fs / 2.0)
     floor = float(np.sqrt(density2 * filter_enbw_hz(lowpass_hz, fs)) / G0)
     t0 = float(t_s[min(k * n_per, t_s.size - 1)])
