@@ -80,6 +80,8 @@ def test_no_window_spans_a_long_gap_and_a_short_one_is_bridged(rng, lowpass_hz):
     assert before[-1][1] == gap[0] and after[0][0] == gap[1]
     assert s.longest_window_s == pytest.approx(10.0, abs=0.5)        # each half ~10 s, less the filter edge
     assert all(m == 0.0 for m in s.windows_missing_s)
+    # The longest half ends at the dropout: its exit transient is not looked for across the gap.
+    assert s.longest_window[1] == gap[0] and s.exit is None and s.entry is not None
     # With --max-gap-s above the dropout it is bridged: one ~20-s window that says what it lacks.
     b = score_flight(log.t_s, log.stack(ACC), threshold_g=1e-2, lowpass_hz=lowpass_hz, noise_floor_g=1e-4,
                      max_gap_s=1.0)

@@ -108,10 +108,11 @@ def assess_log(log: FlightLog, vehicle=None, threshold_g: float | None = None,
         vehicle = load_vehicle(None)
     threshold_g = vehicle.mission.microgravity_threshold_g if threshold_g is None else threshold_g
     required_s = vehicle.mission.required_duration_s if required_s is None else required_s
+    validate_samples(log.t_s, log.stack(ACC))
+    # The sensor is judged on the whole log: a slice inside a coast holds no rest to check it by.
+    problem = accelerometer_problem(log.t_s, log.stack(ACC), ACC)
     log = _time_slice(log, start_s, end_s)
     acc = log.stack(ACC)
-    validate_samples(log.t_s, acc)
-    problem = accelerometer_problem(log.t_s, acc, ACC)
     score = score_flight(log.t_s, acc, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                          required_s=required_s, noise_floor_g=noise_floor_g, mode=log.mode,
                          max_gap_s=max_gap_s, unverifiable=problem)
