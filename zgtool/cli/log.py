@@ -29,7 +29,8 @@ def _fmt(value, spec: str = ".4g") -> str:
 @log_app.command("info")
 @handle_errors
 def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None) -> None:
-    """Duration (s), sample rates (Hz) per channel and topic, channels present / incomplete /
+    """Duration (s), sample rates (Hz) per channel and topic, sample gaps (steps over 1.5x the
+    median interval: count, longest, time missing), channels present / incomplete /
     lacking per purpose (report, replay, diagnose, faults, geofence), modes with seconds spent in
     each, and for a ULog the topics read. Servo commands (us) are checked against the vehicle's
     command range."""
