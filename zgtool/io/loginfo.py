@@ -2,8 +2,9 @@
 
 ``log_info(path)`` reads a CSV (SPEC 4.1) or ULog (SPEC 4.2) log and reports its duration and
 sample rates, its sample gaps (``flightlog.find_gaps``), which SPEC channels are present,
-incomplete (NaN somewhere) or lacking, what each purpose of SPEC 4.1 (report, replay, diagnose, faults, geofence) still lacks, the modes with the
-time spent in each, and for a ULog the topics read. ``convert_log(src, dst)`` converts between
+incomplete (NaN somewhere) or lacking, what each purpose of SPEC 4.1 (report, replay, diagnose,
+faults, geofence) still lacks, the modes with the time spent in each, and for a ULog the topics
+read. ``convert_log(src, dst)`` converts between
 the two formats by extension.
 """
 
