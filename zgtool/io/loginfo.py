@@ -4,8 +4,7 @@
 sample rates, its sample gaps (``flightlog.find_gaps``), which SPEC channels are present,
 incomplete (NaN somewhere) or lacking, what each purpose of SPEC 4.1 (report, replay, diagnose,
 faults, geofence) still lacks, the modes with the time spent in each, and for a ULog the topics
-read. ``convert_log(src, dst)`` converts between
-the two formats by extension.
+read. ``convert_log(src, dst)`` converts between the two formats by extension.
 """
 
 from __future__ import annotations
