@@ -54,6 +54,10 @@ def test_mps2_read_as_g_is_refused_naming_mps2(tmp_path, rng):
     _one_line_error(_run("report", p, "--acc-unit", "g"), "9.8", "look like m/s^2", "--acc-unit mps2")
     _one_line_error(_run("report", p, "--acc-unit", "mg"), "look like m/s^2")
     assert _run("report", p, "--acc-unit", "mps2", "--lowpass-hz", "0").exit_code == 0
+    # ... and the other way round: a log in g read as m/s^2 (issue 12: it passed 4 s and 5 s).
+    q = tmp_path / "drop_g.txt"
+    _table(q, t, acc)
+    _one_line_error(_run("report", q, "--acc-unit", "mps2"), "0.102 g at rest", "look like g", "--acc-unit g")
 
 
 def test_unit_named_in_the_columns_contradicting_the_option_is_refused(tmp_path, rng):
@@ -155,8 +159,8 @@ def test_dead_stuck_or_clipped_sensor_is_not_verifiable(rng, fault, expect):
         acc[:, 0] = 0.0
     elif fault == "constant":
         acc[:, 1] = 0.25
-    elif fault == "clipped":                             # a +-1.5 g range: the 2 g and 3 g steps flatten
-        acc[:, 2] = np.clip(acc[:, 2], -1.5 * G0, 1.5 * G0)
+    elif fault == "clipped":                             # a +-1.8 g range: the 2 g and 3 g steps flatten
+        acc[:, 2] = np.clip(acc[:, 2], -1.8 * G0, 1.8 * G0)
     else:                                                # the whole log 0.3 x: at rest it reads 0.3 g
         acc *= 0.3
     a, passed = _verdicts(t, acc)
