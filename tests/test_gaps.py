@@ -8,13 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from zgtool.cli.main import app
 from zgtool.constants import G0
 from zgtool.io import FlightLog, write_log
 from zgtool.io.flightlog import ACC, find_gaps
-from zgtool.report.microgravity import score_flight
+from zgtool.report.microgravity import find_windows, score_flight
 
 runner = CliRunner()
 FS_HZ = 250.0
@@ -201,3 +203,16 @@ def test_real_phone_drop_unchanged_by_gap_handling(shared_dir):
     s = score_flight(log.t_s, log.stack(ACC), threshold_g=0.2, lowpass_hz=0, required_s=0.4)
     assert s.gaps["count"] == 0 and s.longest_window_s == pytest.approx(0.62, abs=0.02)
     assert Path(log.source).name == "fall_vertical_1.txt"
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.booleans(), min_size=2, max_size=60), st.sets(st.integers(1, 59), max_size=6))
+def test_windows_with_segments_equal_windows_per_segment(under, cuts):
+    # No run crosses a segment boundary: the same as finding the runs of each segment alone.
+    under = np.array(under)
+    bounds = [0, *sorted(c for c in cuts if c < under.size), under.size]
+    segments = list(zip(bounds[:-1], bounds[1:]))
+    starts, ends = find_windows(under, segments)
+    per = [find_windows(under[a:b]) for a, b in segments]
+    np.testing.assert_array_equal(starts, np.concatenate([s + a for (s, _), (a, _) in zip(per, segments)]))
+    np.testing.assert_array_equal(ends, np.concatenate([e + a for (_, e), (a, _) in zip(per, segments)]))

@@ -13,18 +13,20 @@ from scipy import ndimage
 
 def find_windows(under: np.ndarray, segments=None) -> tuple[np.ndarray, np.ndarray]:
     """Start and end sample indices of the maximal runs of True (end: first False, or the last
-    sample). With ``segments`` (half-open index ranges) a run also ends at its segment's last
-    sample: no window spans from one segment into the next."""
+    sample). With ``segments`` (contiguous half-open index ranges from 0) a run also ends at its
+    segment's last sample: no window spans from one segment into the next."""
     under = np.asarray(under, dtype=bool)
-    if segments is not None and len(segments) > 1:
-        found = [find_windows(under[a:b]) for a, b in segments]
-        return (np.concatenate([s + a for (s, _), (a, _) in zip(found, segments)]).astype(int),
-                np.concatenate([e + a for (_, e), (a, _) in zip(found, segments)]).astype(int))
     if under.size == 0:
         return np.array([], dtype=int), np.array([], dtype=int)
     edges = np.diff(np.concatenate([[False], under, [False]]).astype(np.int8))
     starts = np.flatnonzero(edges == 1)
     ends = np.flatnonzero(edges == -1)           # first index after the run (may be N)
+    if segments is not None and len(segments) > 1:
+        cuts = np.array([a for a, _ in segments[1:]], dtype=int)
+        split = cuts[under[cuts] & under[cuts - 1]]          # runs a segment boundary cuts in two
+        starts = np.sort(np.concatenate([starts, split]))
+        ends = np.sort(np.concatenate([ends, split]))
+        ends = np.where(np.isin(ends, cuts), ends - 1, ends)  # a run at a cut ends on its last sample
     ends = np.minimum(ends, under.size - 1)
     return starts, ends
 
