@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from zgtool.cli.main import app
 from zgtool.constants import G0
+from zgtool.errors import ZgtoolError
 from zgtool.io import FlightLog, write_log
 from zgtool.io.flightlog import ACC, find_gaps
 from zgtool.report.microgravity import find_windows, score_flight
@@ -138,6 +139,15 @@ def test_stretch_too_short_to_filter_is_left_out(rng):
     s = score_flight(t, np.column_stack([_acc(t, lev, rng)[a] for a in ACC]), threshold_g=1e-2)
     assert s.gaps["unscored"] == [[7.0, pytest.approx(7 + 9 / FS_HZ)]]
     assert s.gaps["segments"] == 2 and s.signals.t_s.size == t.size - 10
+
+
+def test_bridging_that_would_invent_most_samples_is_refused():
+    # --max-gap-s that bridges a 1e6-s hole would interpolate 2.5e8 samples among 2500 read.
+    t = np.concatenate([np.arange(0, 5, 1 / FS_HZ), 1e6 + np.arange(0, 5, 1 / FS_HZ)])
+    acc = np.zeros((t.size, 3))
+    acc[:, 2] = -G0
+    with pytest.raises(ZgtoolError, match="would interpolate 249998749 samples among 2500 read"):
+        score_flight(t, acc, max_gap_s=1e9)
 
 
 def test_start_and_end_select_the_time_scored(tmp_path, rng):

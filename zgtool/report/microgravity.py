@@ -255,6 +255,9 @@ def _filter_segment(t, acc, step, sos):
     resampled = bool(dt.size and np.max(np.abs(dt / step - 1.0)) > JITTER_TOLERANCE)
     if resampled:
         n = int(np.floor((t[-1] - t[0]) / step + 1e-9)) + 1
+        if n > 2 * t.size + 1000:   # mostly invented: the bridged gaps outweigh the data
+            raise ZgtoolError(f"t_s: bridging the gaps between t={t[0]:.6g} and {t[-1]:.6g} s would interpolate "
+                              f"{n - t.size} samples among {t.size} read; give a smaller --max-gap-s")
         grid = t[0] + step * np.arange(n)
         acc = np.column_stack([np.interp(grid, t, acc[:, i]) for i in range(3)])
         t = grid
