@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
@@ -28,14 +29,15 @@ def _fmt(value, spec: str = ".4g") -> str:
 @log_app.command("info")
 @handle_errors
 def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None) -> None:
-    """Duration (s), sample rates (Hz) per channel and topic, channels present / incomplete /
+    """Duration (s), sample rates (Hz) per channel and topic, sample gaps (steps over 1.5x the
+    median interval: count, longest, time missing), channels present / incomplete /
     lacking per purpose (report, replay, diagnose, faults, geofence), modes with seconds spent in
     each, and for a ULog the topics read. Servo commands (us) are checked against the vehicle's
     command range."""
     from zgtool.io.loginfo import log_info
 
     s = log_info(file, load_vehicle_opt(vehicle))
-    console.print(f"[bold]{s.source}[/bold]  format {s.format}, {s.samples} samples, "
+    console.print(f"[bold]{escape(s.source)}[/bold]  format {s.format}, {s.samples} samples, "
                   f"{s.duration_s:.3f} s (t_s {s.t_start_s:.3f} .. {s.t_end_s:.3f}), time base {s.rate_hz:.2f} Hz")
     table = Table(title="Channels")
     for col, just in (("channel", "left"), ("source", "left"), ("rate Hz", "right"), ("valid %", "right"),
@@ -45,6 +47,13 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
         table.add_row(c.name, c.source, _fmt(c.rate_hz, ".1f"), f"{100 * c.valid_fraction:.1f}",
                       _fmt(c.first_s, ".3f"), _fmt(c.last_s, ".3f"))
     console.print(table)
+    g = s.gaps
+    if g.get("count"):
+        console.print(f"[yellow]sample gaps:[/yellow] {g['count']} (steps over {g['gap_factor']:g}x the median "
+                      f"{1e3 * g['median_step_s']:.3g} ms), longest {g['longest_s']:.3f} s, "
+                      f"{g['missing_s']:.3f} s missing in all")
+    else:
+        console.print("sample gaps: none")
     purposes = Table(title="Purposes (SPEC 4.1)")
     for col in ("purpose", "ready", "lacking", "incomplete (NaN)"):
         purposes.add_column(col)
@@ -64,7 +73,7 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
                       f"{100 * sc['fraction_outside']:.1f} % outside the vehicle range "
                       f"{sc['command_range_us'][0]:.0f}..{sc['command_range_us'][1]:.0f} us")
     for note in s.notes:
-        console.print(f"[yellow]note:[/yellow] {note}")
+        console.print(f"[yellow]note:[/yellow] {escape(note)}")
     write_json_opt(json, s.to_dict())
 
 
@@ -84,6 +93,6 @@ def convert_command(
     load_vehicle_opt(vehicle)
     refuse_overwrite_input([input, vehicle], [output])
     r = convert_log(input, output)
-    console.print(f"wrote {r.output}: {r.samples} samples, {r.duration_s:.3f} s, "
+    console.print(f"wrote {escape(r.output)}: {r.samples} samples, {r.duration_s:.3f} s, "
                   f"{len(r.channels)} channels{', modes' if r.has_mode else ''}")
     write_json_opt(json, r.to_dict())
