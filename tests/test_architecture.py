@@ -144,4 +144,12 @@ def test_reference_mission_summary_is_unchanged(reference_vehicle):
     result = simulate(reference_vehicle, seed=0)
     summary = json.loads(json.dumps(result.to_dict(reference_vehicle)))
     golden = json.loads(GOLDEN.read_text())
-    assert {k: summary[k] for k in golden} == golden
+    assert _subset_differences(golden, summary) == []
+
+
+def _subset_differences(golden, got, where="summary") -> list[str]:
+    """Where ``got`` differs from ``golden`` on golden's keys (keys added since are allowed)."""
+    if isinstance(golden, dict) and isinstance(got, dict):
+        return [d for k, v in golden.items()
+                for d in (_subset_differences(v, got[k], f"{where}.{k}") if k in got else [f"{where}.{k}: missing"])]
+    return [] if golden == got else [f"{where}: {got!r} != golden {golden!r}"]
