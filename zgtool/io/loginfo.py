@@ -120,6 +120,7 @@ def summarize_log(log: FlightLog, vehicle=None) -> LogSummary:
                                  tuple(n for n in names if n in log and np.isnan(log[n]).any()))
                      for p, names in REQUIRED_FOR.items())
     notes = [f"{name} dropped: {why}" for name, why in meta.get("channels_dropped", {}).items()]
+    notes += list(meta.get("reader_notes", ()))     # what the reader skipped or repaired, with counts
     if meta.get("file_corruption"):
         notes.append("pyulog reports file corruption; data after the damage may be missing")
     if meta.get("acc_samples_dropped_nonincreasing"):
