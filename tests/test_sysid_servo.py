@@ -267,7 +267,7 @@ def test_reference_sweeps_agree_with_each_other_and_the_seed(shared_dir):
 
 # ---------------------------------------------------------------------- real SG-90 step data (shared)
 
-SG90_OPTS = ["--time-col", "0", "--command-col", "1", "--position-col", "2", "--time-unit", "ms",
+SG90_OPTS = ["--time-col", "1", "--command-col", "2", "--position-col", "3", "--time-unit", "ms",
              "--command-scale", "10.311", "--position-scale", "10.311", "--position-rate", "--delay"]
 
 
@@ -332,7 +332,7 @@ def test_headerless_table_with_ms_and_rate(tmp_path):
     rate = np.gradient(y, t)          # a rate sensor; integrated back by the reader
     src = tmp_path / "bench.txt"
     src.write_text("\n".join(f"{1000 * a:.3f},{b:.0f},{c:.6f}" for a, b, c in zip(t, u, rate)) + "\n")
-    data = load_servo_data(src, time_col="0", command_col="1", position_col="2", time_unit="ms",
+    data = load_servo_data(src, time_col="1", command_col="2", position_col="3", time_unit="ms",
                            position_is_rate=True)
     assert data.position_from_rate and abs(data.t_s[-1] - t[-1]) < 1e-9
     fit = identify_servo(data).result_
@@ -382,7 +382,7 @@ def _py(f):
 
 def test_numpy_scan_fallback_equals_the_loops(rng):
     # without numba the model runs as prefix scans; they must be the same model to rounding
-    from zgtool.sysid import servo_model as sm
+    from zgtool.models import servo as sm
 
     t = np.sort(rng.uniform(0.0, 5.0, 3000))
     u = np.round(NEUTRAL + 30 * np.sin(2 * np.pi * 0.7 * t) + 5 * rng.standard_normal(t.size))
@@ -396,7 +396,7 @@ def test_numpy_scan_fallback_equals_the_loops(rng):
 
 
 def test_fit_is_the_same_without_numba(rng, monkeypatch):
-    from zgtool.sysid import servo_model as sm
+    from zgtool.models import servo as sm
 
     data = synthetic(rng, 0.07, 4.0, 200, 0.5, 30, duration_s=8.0)
     with_numba = identify_servo(data).result_

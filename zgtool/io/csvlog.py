@@ -6,61 +6,50 @@ from pathlib import Path
 from typing import Iterable
 
 import numpy as np
-import pandas as pd
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import atomic_path
 from zgtool.io.flightlog import MODES, FlightLog
+from zgtool.io.table import open_table, shown
 
 
-def read_csv_log(path: str | Path, required: Iterable[str] = ()) -> FlightLog:
-    """Read a flight-log CSV; refuse with file, column and first bad row (1-based data row)."""
+def read_csv_log(path: str | Path, required: Iterable[str] = (), *,
+                 columns: Iterable[str] | None = None) -> FlightLog:
+    """Read a flight-log CSV; refuse with file, column and first bad row (1-based data row).
+
+    ``columns`` (optional) limits the channels read to those named (plus ``t_s``, ``mode`` and
+    the ``required`` ones): a command that needs a few channels of a wide log parses only those.
+    """
     path = Path(path)
-    try:
-        df = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except FileNotFoundError:
-        raise ZgtoolError(f"{path}: no such file") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ZgtoolError(f"{path}: not a readable CSV: {str(exc).splitlines()[0]}") from None
-    df.columns = [c.strip() for c in df.columns]
+    table = open_table(path, separator=",", header=True)
     required = ["t_s", *[r for r in required if r != "t_s"]]
-    lacking = [col for col in required if col not in df.columns]
+    lacking = [col for col in required if col not in table.names]
     if lacking:
         raise ZgtoolError(f"{path}: field '{lacking[0]}': required column missing "
                           f"(missing: {', '.join(lacking)})")
-    if len(df) == 0:
-        raise ZgtoolError(f"{path}: no data rows")
-    channels = {}
-    for col in df.columns:
-        if col == "mode":
-            continue
-        channels[col] = _numeric_column(path, col, df[col], required=col in required)
+    wanted = None if columns is None else {*columns, *required, "mode"}
+    index = {name: i for i, name in enumerate(table.names)
+             if name and (wanted is None or name in wanted)}
+    data = table.read([i for n, i in index.items() if n != "mode"],
+                      allow_missing=[i for n, i in index.items() if n not in required],
+                      text=[index["mode"]] if "mode" in index else ())
+    channels = {name: data[i] for name, i in index.items() if name != "mode"}
     t = channels.pop("t_s")
     bad = np.flatnonzero(~(np.diff(t) > 0))
     if bad.size:
         raise ZgtoolError(f"{path}: field 't_s', row {bad[0] + 2}: time is not strictly increasing")
-    mode = None
-    if "mode" in df.columns:
-        mode = df["mode"].str.strip().to_numpy(dtype=object)
-        unknown = np.flatnonzero(~np.isin(mode, MODES))
-        if unknown.size:
-            raise ZgtoolError(f"{path}: field 'mode', row {unknown[0] + 1}: unknown mode '{mode[unknown[0]]}'"
-                              f" (known: {', '.join(MODES)})")
+    mode = _modes(table, data[index["mode"]]) if "mode" in index else None
     return FlightLog(t, channels, mode, source=str(path), meta={"format": "csv"})
 
 
-def _numeric_column(path: Path, col: str, raw: pd.Series, required: bool) -> np.ndarray:
-    text = raw.str.strip()
-    values = pd.to_numeric(text.where(text != "", "nan"), errors="coerce").to_numpy(dtype=float)
-    non_numeric = np.flatnonzero(np.isnan(values) & ~text.str.lower().isin(["", "nan"]).to_numpy())
-    if non_numeric.size:
-        row = non_numeric[0]
-        raise ZgtoolError(f"{path}: field '{col}', row {row + 1}: not a number: '{raw.iloc[row]}'")
-    if required:
-        nan = np.flatnonzero(np.isnan(values))
-        if nan.size:
-            raise ZgtoolError(f"{path}: field '{col}', row {nan[0] + 1}: missing value (NaN) in a required column")
-    return values
+def _modes(table, raw: np.ndarray) -> np.ndarray:
+    mode = np.array([m.strip() if isinstance(m, str) else "" for m in raw], dtype=object)
+    unknown = np.flatnonzero(~np.isin(mode, MODES))
+    if unknown.size:
+        text = shown(mode[unknown[0]], table.numeric_shape)
+        raise ZgtoolError(f"{table.path}: field 'mode', row {unknown[0] + 1}: unknown mode"
+                          f"{' ' + text if text else ''} (known: {', '.join(MODES)})")
+    return mode
 
 
 def write_csv_log(log: FlightLog, path: str | Path) -> None:

@@ -35,6 +35,7 @@ import pandas as pd
 from scipy import optimize, stats
 
 from zgtool.errors import ZgtoolError, input_error
+from zgtool.io.table import open_table
 from zgtool.models.servo import (FrequencyEstimate, empirical_frequency_response,
                                       fit_frequency_response, simulate_servo, uniform_segments)
 
@@ -101,7 +102,8 @@ def load_servo_data(path, *, rotor: int | None = None, time_col: str | None = No
     Default: a sweep CSV (``t_s, command_us, position_us``, SPEC section 3) or a flight log
     (``servo_cmd_us_N``, ``servo_pos_us_N`` of ``rotor`` N, default 1; CSV or ULog via
     ``zgtool.io.read_log``). Naming any column switches to a generic delimited table (with or
-    without a header row): columns by header name or 0-based index, time in ``time_unit``,
+    without a header row, ``zgtool.io.table``): columns by header name or by number counted
+    from 1, time in ``time_unit``,
     command and position multiplied by their scales (to microseconds); ``position_is_rate``
     integrates a rate column (trapezoidal rule) into a position, up to a constant the fit's
     offset absorbs (and a ramp from the rate bias, which the fit then estimates as a drift).
@@ -144,41 +146,12 @@ def _read_servo_log(path: Path, rotor: int | None):
 
 
 def _read_columns(path: Path, specs):
-    """Generic table: delimiter from the first line (comma, else semicolon, else whitespace),
-    header row if the first row is not all numbers."""
-    try:
-        with open(path, encoding="utf-8-sig") as fh:
-            first_line = next((line for line in fh if line.strip()), "")
-        sep = "," if "," in first_line else ";" if ";" in first_line else r"\s+"
-        raw = pd.read_csv(path, sep=sep, engine="python", header=None, dtype=str, keep_default_na=False,
-                          encoding="utf-8-sig", skipinitialspace=True)
-    except FileNotFoundError:
-        raise ZgtoolError(f"{path}: no such file") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        reason = (str(exc) or type(exc).__name__).splitlines()[0]
-        raise ZgtoolError(f"{path}: not a readable table: {reason}") from None
-    first = pd.to_numeric(raw.iloc[0].str.strip(), errors="coerce")
-    header = [str(c).strip() for c in raw.iloc[0]] if first.isna().any() else None
-    body = raw.iloc[1:] if header else raw
-    if body.empty:
-        raise ZgtoolError(f"{path}: no data rows")
-    out = []
-    for spec in specs:
-        if header and spec in header:
-            idx = header.index(spec)
-        elif str(spec).isdigit() and int(spec) < raw.shape[1]:
-            idx = int(spec)
-        else:
-            known = ", ".join(header) if header else f"0 to {raw.shape[1] - 1} (no header row)"
-            raise input_error(path, f"no such column (columns: {known})", field=str(spec))
-        text = body.iloc[:, idx].str.strip()
-        values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
-        bad = np.flatnonzero(np.isnan(values))
-        if bad.size:
-            what = "missing value" if text.iloc[bad[0]] == "" else f"not a number: '{text.iloc[bad[0]]}'"
-            raise input_error(path, what, field=str(spec), row=int(bad[0]) + 1)
-        out.append(values)
-    return out[0], out[1], out[2], [str(s) for s in specs]
+    """Generic table (``zgtool.io.table``: separator sniffed, header row if the first row is not
+    all numbers); columns by header name or by number counted from 1; no missing values."""
+    table = open_table(path)
+    index = [table.column(spec) for spec in specs]
+    data = table.read(index)
+    return data[index[0]], data[index[1]], data[index[2]], [table.label(i) for i in index]
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """Read a static thrust-stand file into stand points (command, thrust, torque, rpm), SI units.
 
-Two layouts are read:
+Any table ``zgtool.io.table`` reads (comma, semicolon, tab or whitespace separated, with a
+header row); columns by name or by number counted from 1. Two layouts are read:
 
 * points: one row per measurement, SPEC section 3 columns ``command_us, thrust_n, torque_nm,
   rpm`` (``torque_nm`` and ``rpm`` optional); repeated commands and up/down passes allowed. Every
@@ -28,6 +29,7 @@ import numpy as np
 
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError, input_error
+from zgtool.io.table import open_table
 
 #: Force units to newtons: gram-force and kilogram-force use standard gravity (ISO 80000-4).
 THRUST_UNITS = {"N": 1.0, "gf": G0 / 1000.0, "kgf": G0}
@@ -72,34 +74,14 @@ class StandData:
         return pd.DataFrame(cols)
 
 
-def _numeric(path, frame, col: str, allow_empty: bool) -> np.ndarray:
-    """Column as floats; refuse text that is not a number (and empty cells unless allowed)."""
-    import pandas as pd
-
-    raw = frame[col]
-    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
-    empty = raw.isna().to_numpy() | (raw.astype(str).str.strip() == "").to_numpy()
-    bad = np.flatnonzero(np.isnan(values) & ~empty)
-    if bad.size:
-        raise input_error(path, f"not a number: '{raw.iloc[bad[0]]}'", field=col, row=int(bad[0]) + 1)
-    bad = np.flatnonzero(np.isinf(values))
-    if bad.size:
-        raise input_error(path, "infinite value", field=col, row=int(bad[0]) + 1)
-    if not allow_empty and empty.any():
-        row = int(np.flatnonzero(empty)[0]) + 1
-        raise input_error(path, "missing value (empty or NaN)", field=col, row=row)
-    return values
-
-
-def _pick(path, columns, given: str | None, default: str, required: bool) -> str | None:
-    name = given if given is not None else default
-    if name in columns:
-        return name
-    if given is not None or required:
-        present = ", ".join(repr(c) for c in columns)
-        hint = "" if given is not None else " (name it with the column option)"
-        raise input_error(path, f"missing column{hint}; columns present: {present}", field=name)
-    return None
+def _pick(table, given: str | None, default: str, required: bool) -> int | None:
+    """Column index: the one the caller named (name or number from 1), else the default name."""
+    if given is not None:
+        return table.column(given)
+    index = table.find(default) if default else None
+    if index is None and required:
+        table.column(default, hint=" (name it with the column option)")
+    return index
 
 
 def _median_run(command: np.ndarray) -> float:
@@ -112,10 +94,13 @@ def _median_run(command: np.ndarray) -> float:
 
 def read_stand(path, *, command_col: str | None = None, thrust_col: str | None = None,
                torque_col: str | None = None, rpm_col: str | None = None, time_col: str | None = None,
-               thrust_unit: str = "N", torque_unit: str = "Nm", settle_s: float = 1.0) -> StandData:
-    """Read a stand file (layouts in the module docstring); units converted to N and N m."""
-    import pandas as pd
+               thrust_unit: str = "N", torque_unit: str = "Nm", settle_s: float = 1.0,
+               separator: str | None = None) -> StandData:
+    """Read a stand file (layouts in the module docstring); units converted to N and N m.
 
+    Columns are named, or numbered from 1; ``separator`` (",", ";", tab or ``r"\\s+"``) is
+    sniffed when not given (``zgtool.io.table``).
+    """
     path = Path(path)
     if thrust_unit not in THRUST_UNITS:
         raise ZgtoolError(f"thrust unit '{thrust_unit}' unknown; use one of {', '.join(THRUST_UNITS)}")
@@ -123,38 +108,31 @@ def read_stand(path, *, command_col: str | None = None, thrust_col: str | None =
         raise ZgtoolError(f"torque unit '{torque_unit}' unknown; use one of {', '.join(TORQUE_UNITS)}")
     if settle_s < 0:
         raise ZgtoolError(f"settle time must be >= 0 s, got {settle_s}")
-    try:
-        frame = pd.read_csv(path, encoding="utf-8-sig", dtype=str, keep_default_na=True,
-                            skipinitialspace=True)
-    except pd.errors.EmptyDataError:
-        raise ZgtoolError(f"{path}: empty file, expected a stand CSV with a header row") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ZgtoolError(f"{path}: not a readable CSV ({' '.join(str(exc).split())})") from None
-    frame.columns = [str(c).strip() for c in frame.columns]
-    cols = list(frame.columns)
-    c_cmd = _pick(path, cols, command_col, "command_us", True)
-    c_thr = _pick(path, cols, thrust_col, "thrust_n", True)
-    c_tor = _pick(path, cols, torque_col, "torque_nm", False)
-    c_rpm = _pick(path, cols, rpm_col, "rpm", False)
-    c_time = _pick(path, cols, time_col, "", False) if time_col else next(
-        (c for c in TIME_COLUMNS if c in cols), None)
-    if len(frame) == 0:
-        raise ZgtoolError(f"{path}: no data rows")
-
-    command = _numeric(path, frame, c_cmd, allow_empty=True)
-    steps = c_time is not None and _median_run(command) >= MIN_RUN_ROWS
+    table = open_table(path, separator=separator, header=True)
+    picked = {"command": _pick(table, command_col, "command_us", True),
+              "thrust": _pick(table, thrust_col, "thrust_n", True),
+              "torque": _pick(table, torque_col, "torque_nm", False),
+              "rpm": _pick(table, rpm_col, "rpm", False),
+              "time": table.column(time_col) if time_col else next(
+                  (i for i in map(table.find, TIME_COLUMNS) if i is not None), None)}
+    picked = {key: i for key, i in picked.items() if i is not None}
+    # Empty cells are legal here (sensors interleaved in time series); the layout decides below.
+    data = table.read(picked.values(), allow_missing=picked.values())
+    names = {key: table.label(i) for key, i in picked.items()}
+    command = data[picked["command"]]
+    steps = "time" in picked and _median_run(command) >= MIN_RUN_ROWS
     if not steps:
-        _refuse_empty(path, command, c_cmd)
-    series = {"command": command,
-              "thrust": _numeric(path, frame, c_thr, allow_empty=steps) * THRUST_UNITS[thrust_unit]}
-    if c_tor is not None:
-        series["torque"] = _numeric(path, frame, c_tor, allow_empty=True) * TORQUE_UNITS[torque_unit]
-    if c_rpm is not None:
-        series["rpm"] = _numeric(path, frame, c_rpm, allow_empty=True)
+        _refuse_empty(path, command, names["command"])
+    series = {"command": command, "thrust": data[picked["thrust"]] * THRUST_UNITS[thrust_unit]}
     if not steps:
-        return _points(path, series, c_tor, c_rpm, len(frame))
-    t_s = _numeric(path, frame, c_time, allow_empty=True)
-    return _average_steps(path, t_s, series, settle_s, len(frame), c_cmd)
+        _refuse_empty(path, series["thrust"], names["thrust"])
+    if "torque" in picked:
+        series["torque"] = data[picked["torque"]] * TORQUE_UNITS[torque_unit]
+    if "rpm" in picked:
+        series["rpm"] = data[picked["rpm"]]
+    if not steps:
+        return _points(path, series, names.get("torque"), names.get("rpm"), data.n_rows)
+    return _average_steps(path, data[picked["time"]], series, settle_s, data.n_rows, names["command"])
 
 
 def _refuse_empty(path, values: np.ndarray, col: str) -> None:
