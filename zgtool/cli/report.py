@@ -38,10 +38,10 @@ def report_command(
     required_s: Annotated[Optional[float], typer.Option("--required-s", help="Required window duration in s "
                           "(default: the vehicle's mission.required_duration_s, 4 s); 4 s and 5 s (seed) "
                           "are judged as well.")] = None,
-    time_col: Annotated[Optional[str], typer.Option("--time-col", help="Foreign table: time column, in s "
-                        "(name, or 1-based number for a header-less file; default 1).")] = None,
+    time_col: Annotated[Optional[str], typer.Option("--time-col", help="Foreign table: time column, in s: "
+                        "header name, or number counted from 1 (column 1 is the first; default 1).")] = None,
     acc_cols: Annotated[Optional[str], typer.Option("--acc-cols", help="Foreign table: the X,Y,Z acceleration "
-                        "columns (names or 1-based numbers, comma-separated; default 2,3,4).")] = None,
+                        "columns: names, or numbers counted from 1, comma-separated (default 2,3,4).")] = None,
     acc_unit: Annotated[Optional[AccUnit], typer.Option("--acc-unit", help="Foreign table: acceleration unit, "
                         "m/s^2 (mps2), g or milli-g (mg).")] = None,
     json: JsonOpt = None,

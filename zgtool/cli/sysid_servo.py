@@ -32,9 +32,12 @@ def servo_command(
                                                  min=1, max=4)] = None,
     delay: Annotated[bool, typer.Option("--delay", help="Fit a pure delay (s, up to 0.5 s); without "
                                         "it the delay only moves within one sample period.")] = False,
-    time_col: Annotated[Optional[str], typer.Option(help="Time column: header name or 0-based index.")] = None,
-    command_col: Annotated[Optional[str], typer.Option(help="Command column: name or 0-based index.")] = None,
-    position_col: Annotated[Optional[str], typer.Option(help="Position column: name or 0-based index.")] = None,
+    time_col: Annotated[Optional[str], typer.Option(help="Time column: header name, or number counted "
+                                                    "from 1 (column 1 is the first).")] = None,
+    command_col: Annotated[Optional[str], typer.Option(help="Command column: header name, or number "
+                                                       "counted from 1.")] = None,
+    position_col: Annotated[Optional[str], typer.Option(help="Position column: header name, or number "
+                                                        "counted from 1.")] = None,
     time_unit: Annotated[TimeUnit, typer.Option(help="Unit of the time column.")] = TimeUnit.s,
     command_scale: Annotated[float, typer.Option(help="Microseconds per command unit (e.g. 10.311 "
                                                  "us/deg for Arduino Servo.write).")] = 1.0,

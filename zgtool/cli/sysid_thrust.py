@@ -73,8 +73,9 @@ def _cv_table(scores: list[dict]) -> Table:
 
 @handle_errors
 def thrust_command(
-        stand: Annotated[Path, typer.Argument(help="Stand CSV: command_us, thrust_n[, torque_nm, rpm], or a "
-                                                   "foreign export (RCbenchmark) named with the column options.",
+        stand: Annotated[Path, typer.Argument(help="Stand table (comma, semicolon, tab or whitespace "
+                                                   "separated, header row): command_us, thrust_n[, torque_nm, rpm], "
+                                                   "or a foreign export (RCbenchmark) named with the column options.",
                                               dir_okay=False)],
         vehicle: VehicleOpt = None,
         json: JsonOpt = None,
@@ -89,14 +90,19 @@ def thrust_command(
                                            "beside --json, else reports/sysid_thrust/STAND.png.")] = None,
         no_plot: Annotated[bool, typer.Option("--no-plot", help="Write no figure.")] = False,
         command_col: Annotated[Optional[str], typer.Option(
-            "--command-col", help="Command column (PWM us); default command_us.")] = None,
+            "--command-col", help="Command column (PWM us): header name, or number counted from 1; "
+                            "default command_us.")] = None,
         thrust_col: Annotated[Optional[str], typer.Option(
-            "--thrust-col", help="Thrust column (unit: --thrust-unit); default thrust_n.")] = None,
+            "--thrust-col", help="Thrust column (unit: --thrust-unit): name, or number counted from 1; "
+                           "default thrust_n.")] = None,
         torque_col: Annotated[Optional[str], typer.Option(
-            "--torque-col", help="Torque column (unit: --torque-unit); default torque_nm if present.")] = None,
-        rpm_col: Annotated[Optional[str], typer.Option("--rpm-col", help="Rotor speed column (rpm).")] = None,
+            "--torque-col", help="Torque column (unit: --torque-unit): name, or number counted from 1; "
+                           "default torque_nm if present.")] = None,
+        rpm_col: Annotated[Optional[str], typer.Option("--rpm-col", help="Rotor speed column (rpm): name, or "
+                                                                       "number counted from 1.")] = None,
         time_col: Annotated[Optional[str], typer.Option(
-            "--time-col", help="Time column (s) of a stepped time series; default t_s or 'Time (s)' if present.")] = None,
+            "--time-col", help="Time column (s) of a stepped time series: name, or number counted from 1; "
+                         "default t_s or 'Time (s)' if present.")] = None,
         thrust_unit: Annotated[ThrustUnit, typer.Option("--thrust-unit", help="Unit of the thrust column.")] = ThrustUnit.N,
         torque_unit: Annotated[TorqueUnit, typer.Option(
             "--torque-unit", help="Unit of the torque column: N m, N mm, kgf cm, ozf in.")] = TorqueUnit.Nm,
