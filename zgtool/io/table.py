@@ -461,5 +461,7 @@ def read_columns(path, specs: Mapping[str, str | int], *, allow_missing: Iterabl
     """
     table = open_table(path, separator=separator, header=header)
     index = {key: table.column(spec, (what or {}).get(key, "")) for key, spec in specs.items()}
-    data = table.read(index.values(), allow_missing=[index[k] for k in allow_missing], row_offset=row_offset)
+    allow = set(allow_missing)
+    required = {i for key, i in index.items() if key not in allow}
+    data = table.read(index.values(), allow_missing=set(index.values()) - required, row_offset=row_offset)
     return table, {key: data[i] for key, i in index.items()}
