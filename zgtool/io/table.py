@@ -381,29 +381,32 @@ class _Job:
 def _wide_row(path: Path, fmt: TableFormat, n_fields: int) -> int | None:
     """0-based data row of the first line with more fields than ``n_fields``, else None.
 
-    Counted on the raw bytes, 16 MiB at a time, for a single-character separator and no quotes;
-    line by line (``csv`` module, or whitespace splitting) otherwise.
+    Separators are counted on the raw bytes, 16 MiB at a time, for a single-character separator
+    and no quotes; line by line (``csv`` module, or whitespace splitting) otherwise.
     """
     if fmt.separator == WHITESPACE:
         return _wide_row_by_lines(path, fmt, n_fields)
-    row, carry, header_done = 0, b"", not fmt.has_header
+    carry, header_done = b"", not fmt.has_header
     with open(path, "rb") as fh:
         while True:
             block = fh.read(_COUNT_BYTES)
             data = carry + block
             cut = data.rfind(b"\n") + 1 if block else len(data)
             body, carry = data[:cut], data[cut:]
+            start = 0
             if not header_done:
-                end = _header_end(body, final=not block)
-                if end is None:
-                    carry, body = body + carry, b""
+                start = _header_end(body, final=not block)
+                if start is None:
+                    carry, body, start = body + carry, b"", 0
                 else:
-                    body, header_done = body[end:], True
+                    header_done = True
             if b'"' in body:
                 return _wide_row_by_lines(path, fmt, n_fields)
-            found, row = _count_block(np.frombuffer(body, dtype=np.uint8), ord(fmt.separator), n_fields, row)
-            if found is not None or not block:
-                return found
+            wide = _first_wide_line(np.frombuffer(body, dtype=np.uint8)[start:], ord(fmt.separator), n_fields)
+            if wide is not None:
+                return _wide_row_by_lines(path, fmt, n_fields)   # rare: count the rows exactly
+            if not block:
+                return None
 
 
 def _header_end(body: bytes, final: bool) -> int | None:
@@ -418,21 +421,17 @@ def _header_end(body: bytes, final: bool) -> int | None:
         pos = nl + 1
 
 
-def _count_block(buf: np.ndarray, sep: int, n_fields: int, row: int) -> tuple[int | None, int]:
+def _first_wide_line(buf: np.ndarray, sep: int, n_fields: int) -> int | None:
+    """Index (in ``buf``) of the first line holding more than ``n_fields - 1`` separators."""
     if buf.size == 0:
-        return None, row
+        return None
     ends = np.flatnonzero(buf == ord("\n"))
     if ends.size == 0 or ends[-1] != buf.size - 1:
         ends = np.r_[ends, buf.size]
-    starts = np.r_[0, ends[:-1] + 1]
     at = np.flatnonzero(buf == sep)
-    seps = np.searchsorted(at, ends) - np.searchsorted(at, starts)
-    printable = np.flatnonzero(buf > ord(" "))
-    nonblank = np.searchsorted(printable, ends) > np.searchsorted(printable, starts)
-    wide = np.flatnonzero((seps > n_fields - 1) & nonblank)
-    if wide.size:
-        return row + int(np.count_nonzero(nonblank[:wide[0]])), row
-    return None, row + int(np.count_nonzero(nonblank))
+    per_line = np.diff(np.r_[0, np.searchsorted(at, ends)])
+    wide = np.flatnonzero(per_line > n_fields - 1)
+    return int(wide[0]) if wide.size else None
 
 
 def _wide_row_by_lines(path: Path, fmt: TableFormat, n_fields: int) -> int | None:
