@@ -10,6 +10,22 @@ family are chosen by the one-standard-error rule: the simplest candidate whose C
 one standard error of the best (Hastie, Tibshirani and Friedman, The Elements of Statistical
 Learning, 2nd ed., section 7.10). Hyper-parameters use the same folds (no nested CV), which
 flatters flexible families slightly; the rule's bias toward simplicity counters that.
+
+Two guards for short stands (issue: 11-point RCbenchmark files chose a 7-parameter poly6 74 times
+out of 208 and lost range to its end wiggles):
+
+* Complexity is bounded by the data: a candidate with more parameters than half the distinct
+  commands is admitted only when its CV RMSE is at most FLEX_MARGIN (half) of the best physical
+  model's (blade-element families), i.e. when the data plainly hold more shape than physics gives.
+* Where the measured thrust rises to an end of the stand's range (the mean at the lowest command
+  is below the next level's; the highest mean is at the highest command, or the peak's command),
+  the chosen curve's invertible range should reach it. If the one-SE choice stops short by more
+  than END_TOLERANCE of a level spacing, the admitted candidate with the lowest CV error among
+  those that reach the ends replaces it, provided its CV RMSE exceeds the one-SE choice's by at
+  most END_SPAN_SHARE (1 %) of the measured thrust range: a few hundredths of a newton of fit
+  bought with tens of microseconds of unusable command at full thrust is a bad trade for the
+  controller. Otherwise the one-SE choice stands (each score in the JSON carries its
+  ``admitted`` flag and ``end_shortfall_us``).
 """
 
 from __future__ import annotations
@@ -21,12 +37,22 @@ import numpy as np
 
 from zgtool.errors import ZgtoolError
 from zgtool.models import thrust_models as tm
+from zgtool.models.thrust_curve import invertible_range
 
 FOLDS = 5
 MAX_POLY_DEGREE = 9
 MAX_SPLINE_KNOTS = 10
 #: Above this many distinct commands, PCHIP knots are means over equal-width bins.
 PCHIP_MAX_LEVELS = 60
+#: Families built from blade-element/momentum physics (thrust_models).
+PHYSICAL = ("bem_odd", "bem_momentum", "bem_even")
+#: A candidate with more parameters than half the distinct commands needs a CV RMSE at most this
+#: share of the best physical model's.
+FLEX_MARGIN = 0.5
+#: A curve "reaches" an end when it stops short of it by at most this share of a level spacing ...
+END_TOLERANCE = 0.05
+#: ... and one that does may replace the one-SE choice at a CV RMSE cost of this share of the thrust range.
+END_SPAN_SHARE = 0.01
 
 
 @dataclass(frozen=True)
@@ -115,6 +141,50 @@ def _one_se(rows: list[dict]) -> dict:
     return min(within, key=lambda r: (r["n_params"], r["_mse"]))
 
 
+def _admissible(rows: list[dict], n_levels: int) -> list[dict]:
+    """Candidates within the complexity bound, or beating physics by FLEX_MARGIN (docstring)."""
+    physical = [r["_mse"] for r in rows if r["family"] in PHYSICAL and np.isfinite(r["_mse"])]
+    bar = FLEX_MARGIN ** 2 * min(physical) if physical else np.inf     # MSE, so the margin squared
+    out = []
+    for r in rows:
+        r["admitted"] = bool(np.isfinite(r["_mse"]) and (r["n_params"] <= n_levels // 2 or r["_mse"] <= bar))
+        if r["admitted"]:
+            out.append(r)
+    return out or [r for r in rows if np.isfinite(r["_mse"])]
+
+
+def rising_ends(x: np.ndarray, y: np.ndarray) -> tuple[float | None, float, float]:
+    """Where the measured thrust rises to: (lowest command if it rises from there, else None;
+    the command of the highest level mean; the median spacing of the levels)."""
+    levels, inv = _levels(x)
+    means = np.bincount(inv, weights=y) / np.bincount(inv)
+    bottom = float(levels[0]) if means[1] > means[0] else None
+    return bottom, float(levels[int(np.argmax(means))]), float(np.median(np.diff(levels)))
+
+
+def end_shortfall_us(model, x: np.ndarray, y: np.ndarray) -> float:
+    """How far (us) the model's invertible range stops short of the ends the data rise to."""
+    bottom, peak, _ = rising_ends(x, y)
+    rmse = float(np.sqrt(np.mean((model(x) - y) ** 2)))
+    try:
+        lo, hi = invertible_range(model, (float(x.min()), float(x.max())), rmse)
+    except ZgtoolError:
+        return float(np.ptp(x))
+    return max(0.0, peak - hi) + (0.0 if bottom is None else max(0.0, lo - bottom))
+
+
+def _reach_the_ends(chosen: dict, admitted: list[dict], x: np.ndarray, y: np.ndarray) -> dict:
+    """The END_* rule of the module docstring."""
+    tolerance = END_TOLERANCE * rising_ends(x, y)[2]
+    for r in admitted:
+        r["end_shortfall_us"] = end_shortfall_us(r["_model"], x, y)
+    if chosen["end_shortfall_us"] <= tolerance:
+        return chosen
+    bar = np.sqrt(chosen["_mse"]) + END_SPAN_SHARE * float(np.ptp(y))
+    reach = [r for r in admitted if r["end_shortfall_us"] <= tolerance and np.sqrt(r["_mse"]) <= bar]
+    return min(reach, key=lambda r: (r["_mse"], r["n_params"])) if reach else chosen
+
+
 def select_model(x: np.ndarray, y: np.ndarray, kind: str, k: int = FOLDS, source: str = "<arrays>") -> Selection:
     """Score every candidate by grouped K-fold CV; return the one-SE choice fitted to all data."""
     n_levels = _levels(x)[0].size
@@ -130,14 +200,16 @@ def select_model(x: np.ndarray, y: np.ndarray, kind: str, k: int = FOLDS, source
                      "n_params": n_params, "_model": model})
     if not any(np.isfinite(r["_mse"]) for r in rows):
         raise ZgtoolError(f"{source}: no candidate {kind} model could be fitted")
+    admitted = _admissible(rows, n_levels)
     family_best = []
-    for fam in dict.fromkeys(r["family"] for r in rows):
-        members = [r for r in rows if r["family"] == fam and np.isfinite(r["_mse"])]
-        if members:
-            family_best.append(_one_se(members))
+    for fam in dict.fromkeys(r["family"] for r in admitted):
+        family_best.append(_one_se([r for r in admitted if r["family"] == fam]))
     chosen = _one_se(family_best)
+    if kind == "thrust":
+        chosen = _reach_the_ends(chosen, admitted, x, y)
     scores = tuple({"family": r["family"], "name": r["name"],
                     "cv_rmse": float(np.sqrt(r["_mse"])) if np.isfinite(r["_mse"]) else None,
                     "cv_mse_se": r["_se"] if np.isfinite(r["_se"]) else None, "n_params": r["n_params"],
+                    "admitted": r.get("admitted", False), "end_shortfall_us": r.get("end_shortfall_us"),
                     "family_choice": any(r is f for f in family_best), "chosen": r is chosen} for r in rows)
     return Selection(chosen["_model"], scores)
