@@ -17,12 +17,15 @@ out of 208 and lost range to its end wiggles):
 * Complexity is bounded by the data: a candidate with more parameters than half the distinct
   commands is admitted only when its CV RMSE is at most FLEX_MARGIN (half) of the best physical
   model's (blade-element families), i.e. when the data plainly hold more shape than physics gives.
+  PCHIP is exempt: it is shape-preserving (monotone wherever the level means are; Fritsch and
+  Carlson, SIAM J. Numer. Anal. 17(2), 1980), so it cannot wiggle between points, and its CV
+  error already charges it for interpolating noise.
 * Where the measured thrust rises to an end of the stand's range (the mean at the lowest command
   is below the next level's; the highest mean is at the highest command, or the peak's command),
   the chosen curve's invertible range should reach it. If the one-SE choice stops short by more
   than END_TOLERANCE of a level spacing, the admitted candidate with the lowest CV error among
   those that reach the ends replaces it, provided its CV RMSE exceeds the one-SE choice's by at
-  most END_SPAN_SHARE (1 %) of the measured thrust range: a few hundredths of a newton of fit
+  most END_SPAN_SHARE (2.5 %) of the measured thrust range: a few hundredths of a newton of fit
   bought with tens of microseconds of unusable command at full thrust is a bad trade for the
   controller. Otherwise the one-SE choice stands (each score in the JSON carries its
   ``admitted`` flag and ``end_shortfall_us``).
@@ -52,7 +55,9 @@ FLEX_MARGIN = 0.5
 #: A curve "reaches" an end when it stops short of it by at most this share of a level spacing ...
 END_TOLERANCE = 0.05
 #: ... and one that does may replace the one-SE choice at a CV RMSE cost of this share of the thrust range.
-END_SPAN_SHARE = 0.01
+END_SPAN_SHARE = 0.025
+#: Families exempt from the complexity bound (see the module docstring).
+SHAPE_PRESERVING = ("pchip",)
 
 
 @dataclass(frozen=True)
@@ -147,7 +152,8 @@ def _admissible(rows: list[dict], n_levels: int) -> list[dict]:
     bar = FLEX_MARGIN ** 2 * min(physical) if physical else np.inf     # MSE, so the margin squared
     out = []
     for r in rows:
-        r["admitted"] = bool(np.isfinite(r["_mse"]) and (r["n_params"] <= n_levels // 2 or r["_mse"] <= bar))
+        simple = r["n_params"] <= n_levels // 2 or r["family"] in SHAPE_PRESERVING
+        r["admitted"] = bool(np.isfinite(r["_mse"]) and (simple or r["_mse"] <= bar))
         if r["admitted"]:
             out.append(r)
     return out or [r for r in rows if np.isfinite(r["_mse"])]
