@@ -347,3 +347,61 @@ def test_real_strawson_stands(shared_dir):
         fit = thrust.fit_stand_file(path, **RCB)
         lo, hi = fit.invertible_range_us
         assert hi - lo >= 0.75 * (fit.command_range_us[1] - fit.command_range_us[0]), path.name
+
+
+# ------------------------------------------------------------------- short stands (11 commands)
+
+ELEVEN_US = 1050.0 + 95.0 * np.arange(11)        # the RCbenchmark sweeps of the public stand set
+
+
+def knee_truth(c):
+    """Rising to the top with a saturation knee at 90 % of the range (the public 11-point stands:
+    ESC near full throttle), where a 7-parameter polynomial peaks and dips before the end."""
+    u = (np.asarray(c, dtype=float) - 1050.0) / 950.0
+    return 0.13 + 4.0 * np.minimum(u, 0.9) ** 1.6 + 1.2 * np.maximum(u - 0.9, 0.0)
+
+
+def _chosen(fit):
+    return next(s for s in fit.details["cv_scores"] if s["chosen"])
+
+
+def test_complexity_is_bounded_by_the_distinct_commands(rng):
+    from zgtool.sysid.thrust_select import FLEX_MARGIN, PHYSICAL, SHAPE_PRESERVING
+
+    for truth in (momentum_truth, knee_truth):
+        y = truth(ELEVEN_US) + rng.normal(0.0, 0.01 * np.ptp(truth(ELEVEN_US)), ELEVEN_US.size)
+        scores = thrust.ThrustCurveEstimator().fit(ELEVEN_US, y).result_.details["cv_scores"]
+        best_physical = min(s["cv_rmse"] for s in scores if s["family"] in PHYSICAL)
+        for s in scores:
+            flexible = s["n_params"] > 11 // 2 and s["family"] not in SHAPE_PRESERVING
+            if s["admitted"] and flexible:
+                assert s["cv_rmse"] <= FLEX_MARGIN * best_physical, s
+            if s["chosen"] or s["family_choice"]:
+                assert s["admitted"], s
+
+
+def test_range_reaches_the_top_the_data_rise_to(rng):
+    # Before the end rule, 4 of these 6 noise draws chose poly6 and lost 26-29 us at the top.
+    from zgtool.sysid.thrust_select import END_TOLERANCE
+
+    tolerance = END_TOLERANCE * 95.0
+    for _ in range(6):
+        y = knee_truth(ELEVEN_US) + rng.normal(0.0, 0.01, ELEVEN_US.size)
+        fit = thrust.ThrustCurveEstimator().fit(ELEVEN_US, y).result_
+        lo, hi = fit.invertible_range_us
+        assert lo <= 1050.0 + tolerance and hi >= 2000.0 - tolerance, (fit.model, lo, hi)
+        assert _chosen(fit)["end_shortfall_us"] <= tolerance
+
+
+@pytest.mark.parametrize("name", ["e3_11", "e6_11", "f8_11", "i8_11", "l4_11", "a8_11", "k5_11", "l5_11"])
+def test_real_short_stands_reach_the_ends_they_rise_to(shared_dir, name):
+    # Files that lost 6-48 us of invertible range at an end the data rise to (issue 12 item 6).
+    from zgtool.sysid.thrust_select import END_TOLERANCE, rising_ends
+
+    path = shared_dir / "data/real/thrust/rcbenchmark_strawson/rawdata" / f"{name}.csv"
+    stand = stand_io.read_stand(path, **RCB)
+    fit = thrust.fit_stand(stand)
+    bottom, peak, spacing = rising_ends(stand.command_us, stand.thrust_n)
+    lo, hi = fit.invertible_range_us
+    assert hi >= peak - END_TOLERANCE * spacing
+    assert bottom is None or lo <= bottom + END_TOLERANCE * spacing
