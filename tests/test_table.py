@@ -4,7 +4,6 @@ no file content in messages, and a fuzz over generated malformed tables."""
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 import pytest

@@ -180,7 +180,15 @@ class TableFile:
         kind = f"{what} column" if what else "column"
         number = (f"; column numbers count from 1 (1 to {len(self.names)})"
                   if spec.isdigit() else "")
-        raise input_error(self.path, f"no such {kind} ({self.listing()}){number}{hint}", field=spec)
+        raise input_error(self.path, f"no such {kind} ({self.listing()}; {self.describe()}){number}{hint}",
+                          field=spec)
+
+    def describe(self) -> str:
+        """How the file was read, e.g. "read as whitespace-separated, header row"."""
+        fmt = self.format
+        sep = {",": "comma", ";": "semicolon", "\t": "tab", WHITESPACE: "whitespace"}[fmt.separator]
+        decimal = ", decimal comma" if fmt.decimal == "," else ""
+        return f"read as {sep}-separated{decimal}, {'header row' if fmt.has_header else 'no header row'}"
 
     def read(self, columns: Iterable[int], *, allow_missing: Iterable[int] = (),
              text: Iterable[int] = (), row_offset: int = 0) -> "TableData":
