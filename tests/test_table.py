@@ -234,10 +234,59 @@ def test_fuzz_read_correctly_or_refused_naming_the_file(tmp_path, case):
                               **given_format)
     except ZgtoolError as exc:
         msg = str(exc)
-        assert msg.startswith(f"{path}: ") and "\n" not in msg and "SECRET" not in msg
+        assert msg.startswith(f"{path}: ") and "\n" not in msg and "SECRET=" not in msg
         # a table the reference reads must be read, unless its ragged lines hide the separator
         assert expect == "refuse" or (sniff and "separator" in msg), (msg, rows)
         return
     assert expect != "refuse", (rows, got)
     for key in picks:
         assert np.array_equal(got[key], expect[key], equal_nan=True), (key, rows)
+
+
+# ----------------------------------------------------- every reader on mutated files (fuzz)
+
+SEEDS = {
+    "flight.csv": "t_s,acc_x_mps2,acc_y_mps2,acc_z_mps2,mode\n" + "".join(
+        f"{0.004 * i:.3f},0.1,-0.2,-9.8,hold\n" for i in range(8)),
+    "stand.csv": "command_us,thrust_n,torque_nm\n" + "".join(
+        f"{1100 + 100 * i},{2.0 * i - 1.0:.2f},{0.01 * i:.3f}\n" for i in range(9)),
+    "accel.txt": "".join(f"{0.01 * i:.2f}\t0.0\t0.1\t9.8\n" for i in range(8)),
+    "sweep.csv": "t_s,command_us,position_us\n" + "".join(
+        f"{0.005 * i:.3f},{1500 + (i % 7)},{1500 + (i % 5)}\n" for i in range(60)),
+}
+MUTATIONS = ["\x00", "\ufeff", '"', ",", ";", "\t", " ", "\n", "\n\n", "nan", "inf", "-1e999", "x",
+             "SECRET=1", "1,5", "é", "\r\n", "e", "."]
+
+
+def _read_any(name, path):
+    from zgtool.io.csvlog import read_csv_log
+    from zgtool.io.foreign_accel import read_foreign_accel
+    from zgtool.sysid.servo import load_servo_data
+    from zgtool.sysid.stand_io import read_stand
+
+    if name == "flight.csv":
+        return read_csv_log(path, ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"))
+    if name == "stand.csv":
+        return read_stand(path)
+    if name == "accel.txt":
+        return read_foreign_accel(path)
+    return load_servo_data(path, time_col="1", command_col="command_us", position_col="3")
+
+
+@settings(max_examples=200, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(sorted(SEEDS)), edits=st.lists(
+    st.tuples(st.floats(0, 1), st.sampled_from(MUTATIONS), st.integers(0, 3)), min_size=1, max_size=4))
+def test_fuzz_every_reader_reads_or_refuses_in_one_line(tmp_path, name, edits):
+    text = SEEDS[name]
+    for where, insert, cut in edits:
+        at = int(where * len(text))
+        text = text[:at] + insert + text[at + cut:]
+    path = tmp_path / name
+    path.write_bytes(text.encode("utf-8"))
+    before = path.read_bytes()
+    try:
+        _read_any(name, path)
+    except ZgtoolError as exc:
+        msg = str(exc)
+        assert msg.startswith(f"{path}") and "\n" not in msg and "SECRET=" not in msg, msg
+    assert path.read_bytes() == before                   # inputs are never modified

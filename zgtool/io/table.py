@@ -289,8 +289,8 @@ class _Job:
 
     def options(self) -> dict:
         fmt = self.table.format
-        # names= fixes the width at the header's; a row with more fields is refused by the
-        # parser when every column is read, and by _wide_row when only some are.
+        # names= fixes the width at the header's; a row with more fields is refused by _wide_row
+        # (the parser only sees some of them, and none when only some columns are read).
         usecols = self.cols if len(self.cols) < len(self.table.names) else None
         return dict(sep=fmt.separator, decimal=fmt.decimal, header=0 if fmt.has_header else None,
                     names=list(range(len(self.table.names))), usecols=usecols, index_col=False,
@@ -322,8 +322,7 @@ class _Job:
             raise ZgtoolError(f"{self.path}: not a text file (UTF-8 expected)") from None
         except (ValueError, TypeError, OverflowError, IndexError):
             return None                   # a cell that is not a plain number: the slow path names it
-        if opts["usecols"] is not None:
-            self.refuse_wide_rows()
+        self.refuse_wide_rows()          # the parser lets a trailing extra field pass at times
         return {c: frame[c].to_numpy(dtype=object if c in self.text else np.float64) for c in self.cols}
 
     def parser_refusal(self, exc: Exception) -> ZgtoolError:
@@ -352,8 +351,7 @@ class _Job:
                     start += len(chunk)
         except (pd.errors.ParserError, pd.errors.ParserWarning) as exc:
             raise self.parser_refusal(exc) from None
-        if opts["usecols"] is not None:
-            self.refuse_wide_rows()
+        self.refuse_wide_rows()
         return {c: (np.concatenate(v) if v else np.empty(0)) for c, v in out.items()}
 
     def parse_chunk(self, c: int, raw: pd.Series, start: int) -> np.ndarray:
