@@ -310,7 +310,10 @@ class _Job:
 
     def fast(self) -> dict[int, np.ndarray] | None:
         opts = self.options()
-        dtype = {c: (str if c in self.text else np.float64) for c in self.cols}
+        # Numeric columns are left to the parser's inference: faster than forcing float64 (pandas
+        # 3.1: 1.6 s against 2.5 s on a 110 MB log); a column it cannot read as numbers (text,
+        # True/False) comes back as another dtype and sends the file to the slow path.
+        dtype = {c: str for c in self.text}
         na = {c: ([] if c in self.text else _NA_TOKENS) for c in self.cols}
         try:
             with warnings.catch_warnings():
@@ -322,16 +325,26 @@ class _Job:
             raise ZgtoolError(f"{self.path}: not a text file (UTF-8 expected)") from None
         except (ValueError, TypeError, OverflowError, IndexError):
             return None                   # a cell that is not a plain number: the slow path names it
-        self.refuse_wide_rows()          # the parser lets a trailing extra field pass at times
-        return {c: frame[c].to_numpy(dtype=object if c in self.text else np.float64) for c in self.cols}
+        if any(frame[c].dtype.kind not in "fiu" for c in self.cols if c not in self.text):
+            return None
+        values = {c: frame[c].to_numpy(dtype=object if c in self.text else np.float64) for c in self.cols}
+        self.refuse_wide_rows(values if opts["usecols"] is None else None)
+        return values
 
     def parser_refusal(self, exc: Exception) -> ZgtoolError:
         if isinstance(exc, pd.errors.ParserWarning) or "Expected" in str(exc):
             self.refuse_wide_rows()
         return _parser_refusal(self.path, exc)
 
-    def refuse_wide_rows(self) -> None:
-        row = _wide_row(self.path, self.table.format, len(self.table.names))
+    def refuse_wide_rows(self, every_column: Mapping[int, np.ndarray] | None = None) -> None:
+        """Refuse a row with more fields than the header. With ``every_column`` parsed and no
+        cell missing there is no short row, so equal totals of separators and lines prove that
+        no row is wide either (a cheap count instead of a per-line one)."""
+        fmt, n = self.table.format, len(self.table.names)
+        if every_column is not None and not any(pd.isna(v).any() for v in every_column.values()):
+            if _separators_match(self.path, fmt, n):
+                return
+        row = _wide_row(self.path, fmt, n)
         if row is not None:
             than = "the header" if self.table.format.has_header else "the first row"
             raise input_error(self.path, f"more fields than {than} ({len(self.table.names)})",
@@ -413,6 +426,31 @@ def _wide_row(path: Path, fmt: TableFormat, n_fields: int) -> int | None:
                 return _wide_row_by_lines(path, fmt, n_fields)   # rare: count the rows exactly
             if not block:
                 return None
+
+
+def _separators_match(path: Path, fmt: TableFormat, n_fields: int) -> bool:
+    """True when the data lines (no blank ones, no quotes) hold exactly n_fields - 1 separators
+    each on average; False when the per-line check must decide."""
+    if fmt.separator == WHITESPACE:
+        return False
+    seps = lines = 0
+    header_done, carry, last = not fmt.has_header, b"", b"\n"
+    with open(path, "rb") as fh:
+        while block := fh.read(_COUNT_BYTES):
+            if not header_done:
+                carry += block
+                end = _header_end(carry, final=False)
+                if end is None:
+                    continue
+                block, header_done = carry[end:], True
+            if b'"' in block:
+                return False
+            buf = np.frombuffer(block, dtype=np.uint8)
+            seps += int(np.count_nonzero(buf == ord(fmt.separator)))
+            lines += int(np.count_nonzero(buf == ord("\n")))
+            last = block[-1:] or last
+    lines += last != b"\n"
+    return header_done and seps == (n_fields - 1) * lines
 
 
 def _header_end(body: bytes, final: bool) -> int | None:
