@@ -20,7 +20,7 @@ from zgtool.atmosphere import density_ratio
 from zgtool.errors import ZgtoolError
 from zgtool.io.cache import cached_json, content_key
 from zgtool.models.thrust_curve import FIT_KIND, FIT_VERSION, ThrustCurveFit, inverse_points_needed, invertible_range
-from zgtool.sysid.thrust_select import FOLDS, select_model
+from zgtool.sysid.thrust_select import FOLDS, SELECTION_VERSION, select_model
 from zgtool.sysid.stand_io import StandData, read_stand
 from zgtool.version import __version__
 
@@ -148,7 +148,7 @@ def fit_stand_file_cached(path) -> ThrustCurveFit:
         data = path.read_bytes()
     except OSError as exc:
         raise ZgtoolError(f"{path}: cannot read the stand file ({exc.strerror})") from None
-    key = content_key(FIT_KIND, str(FIT_VERSION), str(FOLDS), __version__, data)
+    key = content_key(FIT_KIND, str(FIT_VERSION), str(FOLDS), str(SELECTION_VERSION), __version__, data)
     d = cached_json("thrust_fits", key, lambda: fit_stand_file(path).to_dict())
     try:
         fit = ThrustCurveFit.from_dict(d, str(path))

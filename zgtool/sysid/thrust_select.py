@@ -43,6 +43,8 @@ from zgtool.models import thrust_models as tm
 from zgtool.models.thrust_curve import invertible_range
 
 FOLDS = 5
+#: Bumped whenever the choice rules change, so cached stand fits (keyed by it) are redone.
+SELECTION_VERSION = 2
 MAX_POLY_DEGREE = 9
 MAX_SPLINE_KNOTS = 10
 #: Above this many distinct commands, PCHIP knots are means over equal-width bins.
