@@ -38,13 +38,12 @@ import numpy as np
 import pandas as pd
 
 from zgtool.errors import ZgtoolError, input_error
+from zgtool.io.table_fields import WHITESPACE, separators_match, wide_row
 
-WHITESPACE = r"\s+"
 SEPARATORS = (",", ";", "\t", WHITESPACE)
 _SNIFF_LINES = 20
 _HEAD_BYTES = 1 << 16
 _CHUNK_ROWS = 1 << 16
-_COUNT_BYTES = 1 << 24
 _NA_TOKENS = ["", "nan", "NaN", "NAN", "Nan"]      # the fast path's spelling of "missing"
 _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
 _SAFE_TEXT = re.compile(r"^[\w ()\[\]/%^°·*+#.,-]{1,40}$")
@@ -289,7 +288,7 @@ class _Job:
 
     def options(self) -> dict:
         fmt = self.table.format
-        # names= fixes the width at the header's; a row with more fields is refused by _wide_row
+        # names= fixes the width at the header's; a row with more fields is refused by wide_row
         # (the parser only sees some of them, and none when only some columns are read).
         usecols = self.cols if len(self.cols) < len(self.table.names) else None
         return dict(sep=fmt.separator, decimal=fmt.decimal, header=0 if fmt.has_header else None,
@@ -342,9 +341,9 @@ class _Job:
         no row is wide either (a cheap count instead of a per-line one)."""
         fmt, n = self.table.format, len(self.table.names)
         if every_column is not None and not any(pd.isna(v).any() for v in every_column.values()):
-            if _separators_match(self.path, fmt, n):
+            if separators_match(self.path, fmt, n):
                 return
-        row = _wide_row(self.path, fmt, n)
+        row = wide_row(self.path, fmt, n)
         if row is not None:
             than = "the header" if self.table.format.has_header else "the first row"
             raise input_error(self.path, f"more fields than {than} ({len(self.table.names)})",
@@ -395,104 +394,6 @@ class _Job:
 
     def row(self, index: int) -> int:
         return int(index) + 1 + self.row_offset
-
-
-def _wide_row(path: Path, fmt: TableFormat, n_fields: int) -> int | None:
-    """0-based data row of the first line with more fields than ``n_fields``, else None.
-
-    Separators are counted on the raw bytes, 16 MiB at a time, for a single-character separator
-    and no quotes; line by line (``csv`` module, or whitespace splitting) otherwise.
-    """
-    if fmt.separator == WHITESPACE:
-        return _wide_row_by_lines(path, fmt, n_fields)
-    carry, header_done = b"", not fmt.has_header
-    with open(path, "rb") as fh:
-        while True:
-            block = fh.read(_COUNT_BYTES)
-            data = carry + block
-            cut = data.rfind(b"\n") + 1 if block else len(data)
-            body, carry = data[:cut], data[cut:]
-            start = 0
-            if not header_done:
-                start = _header_end(body, final=not block)
-                if start is None:
-                    carry, body, start = body + carry, b"", 0
-                else:
-                    header_done = True
-            if b'"' in body:
-                return _wide_row_by_lines(path, fmt, n_fields)
-            wide = _first_wide_line(np.frombuffer(body, dtype=np.uint8)[start:], ord(fmt.separator), n_fields)
-            if wide is not None:
-                return _wide_row_by_lines(path, fmt, n_fields)   # rare: count the rows exactly
-            if not block:
-                return None
-
-
-def _separators_match(path: Path, fmt: TableFormat, n_fields: int) -> bool:
-    """True when the data lines (no blank ones, no quotes) hold exactly n_fields - 1 separators
-    each on average; False when the per-line check must decide."""
-    if fmt.separator == WHITESPACE:
-        return False
-    seps = lines = 0
-    header_done, carry, last = not fmt.has_header, b"", b"\n"
-    with open(path, "rb") as fh:
-        while block := fh.read(_COUNT_BYTES):
-            if not header_done:
-                carry += block
-                end = _header_end(carry, final=False)
-                if end is None:
-                    continue
-                block, header_done = carry[end:], True
-            if b'"' in block:
-                return False
-            buf = np.frombuffer(block, dtype=np.uint8)
-            seps += int(np.count_nonzero(buf == ord(fmt.separator)))
-            lines += int(np.count_nonzero(buf == ord("\n")))
-            last = block[-1:] or last
-    lines += last != b"\n"
-    return header_done and seps == (n_fields - 1) * lines
-
-
-def _header_end(body: bytes, final: bool) -> int | None:
-    """Byte offset just after the first non-blank line, or None if it is not complete yet."""
-    pos = 0
-    while True:
-        nl = body.find(b"\n", pos)
-        if nl < 0:
-            return len(body) if final else None
-        if body[pos:nl].strip():
-            return nl + 1
-        pos = nl + 1
-
-
-def _first_wide_line(buf: np.ndarray, sep: int, n_fields: int) -> int | None:
-    """Index (in ``buf``) of the first line holding more than ``n_fields - 1`` separators."""
-    if buf.size == 0:
-        return None
-    ends = np.flatnonzero(buf == ord("\n"))
-    if ends.size == 0 or ends[-1] != buf.size - 1:
-        ends = np.r_[ends, buf.size]
-    at = np.flatnonzero(buf == sep)
-    per_line = np.diff(np.r_[0, np.searchsorted(at, ends)])
-    wide = np.flatnonzero(per_line > n_fields - 1)
-    return int(wide[0]) if wide.size else None
-
-
-def _wide_row_by_lines(path: Path, fmt: TableFormat, n_fields: int) -> int | None:
-    import csv
-
-    with open(path, encoding="utf-8-sig", newline="") as fh:
-        lines = (ln for ln in fh if ln.strip())
-        if fmt.separator == WHITESPACE:
-            counts = (len(ln.split()) for ln in lines)
-        else:
-            counts = (len(fields) for fields in csv.reader(lines, delimiter=fmt.separator))
-        if fmt.has_header:
-            next(counts, None)
-        for row, count in enumerate(counts):
-            if count > n_fields:
-                return row
-    return None
 
 
 def read_columns(path, specs: Mapping[str, str | int], *, allow_missing: Iterable[str] = (),
