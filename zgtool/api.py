@@ -224,31 +224,40 @@ def monte_carlo(vehicle: VehicleLike = None, n: int = 100, *, seed: int = 0, con
 
 
 def assess(log: FlightLog | str | Path, vehicle: VehicleLike = None, *, threshold_g: float | None = None,
-           lowpass_hz: float = DEFAULT_LOWPASS_HZ, required_s: float | None = None) -> FlightAssessment:
+           lowpass_hz: float = DEFAULT_LOWPASS_HZ, required_s: float | None = None, **options) -> FlightAssessment:
     """The microgravity quality of one flight (``zgtool report LOG``).
 
     Parameters
     ----------
     log : FlightLog or path
-        A flight (SPEC 4.1 CSV, PX4 ULog, or a FlightLog in memory).
+        A flight (SPEC 4.1 CSV, PX4 ULog, a foreign accelerometer table, or a FlightLog in memory).
     vehicle : Vehicle, path or None
         Gives the default threshold, required duration and the IMU's noise density.
     threshold_g, lowpass_hz, required_s
         As the command's options (``lowpass_hz=0``: no filter).
+    **options
+        Reading a foreign table: ``time_col``, ``acc_cols`` (names or numbers from 1),
+        ``acc_unit`` (``mps2``, ``g``, ``mg``), ``time_unit``; scoring: ``max_gap_s``,
+        ``start_s``, ``end_s``.
 
     Returns
     -------
     FlightAssessment
-        ``.score`` (longest window, windows, best level held for the required time, verdicts).
+        ``.score`` (longest window, windows, best level held for the required time, verdicts);
+        ``.plot()`` the level against time.
 
     Examples
     --------
     >>> import zgtool
-    >>> a = zgtool.assess("data/freefall/phone_drop.csv")   # doctest: +SKIP
+    >>> a = zgtool.assess("data/freefall/phone_drop_fall_1.csv", acc_cols="2,3,4", acc_unit="mps2",
+    ...                   threshold_g=0.2, lowpass_hz=0, required_s=0.5)   # doctest: +SKIP
+    >>> round(a.score.longest_window_s, 2)                                 # doctest: +SKIP
+    0.61
     """
-    flight = log if isinstance(log, FlightLog) else load_flight(log)
+    read = {k: options.pop(k) for k in ("time_col", "acc_cols", "acc_unit", "time_unit") if k in options}
+    flight = log if isinstance(log, FlightLog) else load_flight(log, **read)
     return assess_log(flight, _vehicle(vehicle), threshold_g=threshold_g, lowpass_hz=lowpass_hz,
-                      required_s=required_s)
+                      required_s=required_s, **options)
 
 
 def compare(logs: Sequence[str | Path], vehicle: VehicleLike = None, **options) -> ReportResult:

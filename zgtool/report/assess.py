@@ -36,6 +36,20 @@ class FlightAssessment:
                 "noise_floor_vehicle_g": self.noise_floor_vehicle_g, "vehicle": self.vehicle_source,
                 "one_third_octave": None if self.bands is None else self.bands.to_dict()}
 
+    def to_pandas(self):
+        """The conditioned signals behind the score: time, level (g) and the filtered axes."""
+        import pandas as pd
+
+        sig = self.score.signals
+        return pd.DataFrame({"t_s": sig.t_s, "level_g": sig.level_g})
+
+    def plot(self):
+        """The level against time with the windows and the threshold, as a matplotlib Figure
+        (built without pyplot); every figure of the report page: ``report.plots.flight_figures``."""
+        from zgtool.report.plots import level_figure
+
+        return level_figure(self)
+
 
 def load_flight(path: str | Path, time_col: str | None = None, acc_cols: Sequence[str] | str | None = None,
                 acc_unit: str | None = None, time_unit: str | None = None) -> FlightLog:

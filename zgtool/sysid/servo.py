@@ -232,6 +232,13 @@ class ServoIdentifier:
         self.fit_delay, self.gap_s, self.bootstrap, self.rng = fit_delay, gap_s, bootstrap, rng
         self.max_delay_s, self.center_us, self.fit_drift = max_delay_s, center_us, fit_drift
 
+    def plot(self):
+        """Bode plot with coherence, the time record, a zoom on the largest move and the residual,
+        as a matplotlib Figure (after ``fit``)."""
+        from zgtool.sysid.servo_plot import servo_figure
+
+        return servo_figure(self)
+
     def fit(self, data: ServoData) -> "ServoIdentifier":
         t, u, y = data.t_s, data.command_us, data.position_us
         dt = float(np.median(np.diff(t)))

@@ -219,6 +219,12 @@ class ThrustIdentification:
             out["vehicle"] = self.vehicle_figures
         return out
 
+    def plot(self):
+        """The four-panel fit figure (thrust and torque fits, residuals, inverse) as a Figure."""
+        from zgtool.sysid.thrust_plot import thrust_figure
+
+        return thrust_figure(self)
+
     def to_pandas(self):
         """The stand points with the fit and residual per point."""
         df = self.stand.to_pandas()
