@@ -49,6 +49,8 @@ class Measurements:
     pos: tuple[float, float, float]
     vel: tuple[float, float, float]
     servo_pos_us: tuple[float, float, float, float]
+    #: payload accelerometer (SPEC 3), body FRD specific force; None on a vehicle without one
+    payload_accel: tuple[float, float, float] | None = None
 
 
 def torque_limits(vehicle, model: VehicleModel, inverter: ThrustInverter) -> tuple[float, float, float]:

@@ -6,6 +6,17 @@ the accelerometer bias of the ``accel_bias`` effect. Attitude, position and velo
 estimator would give them": the truth plus first-order Gauss-Markov errors of the sigmas and
 correlation time below (an EKF's output error is smooth: it integrates the IMU between
 GNSS-RTK fixes), the level of an RTK-aided EKF (a choice, stated in the README).
+
+Payload accelerometer (SPEC 3, when the vehicle has one): its own white noise at its density,
+read once per control step as the mean of its samples over the step (as flight stacks integrate
+a fast accelerometer over the control interval), so its per-reading sigma is density *
+sqrt(f_read / 2) with f_read = min(rate, control rate): averaging n white samples divides sigma
+by sqrt(n). The mean's half-step lag (0.5 ms at 1 kHz) is not modelled. A sensor slower than the
+control rate holds its last sample. The ``accel_bias`` effect is the flight controller IMU's
+offset (the ``acc_*`` channels, what ``zgtool diagnose`` fits), not the payload sensor's: the
+payload sensor's own offset is removed by the same ground calibration either way. Its noise comes
+from a child stream of the run's generator (``Generator.spawn``), so adding the sensor leaves
+the IMU's noise draws as they were.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ class SensorModel:
     rng: np.random.Generator
     noisy: bool = True
     dt: float = 0.004
+    payload: "PayloadSensor | None" = None
 
     def __post_init__(self):
         self.a = math.exp(-self.dt / ESTIMATOR_CORRELATION_S)
@@ -43,8 +55,12 @@ class SensorModel:
 
     @classmethod
     def for_vehicle(cls, vehicle, bias, rng, noisy=True) -> "SensorModel":
-        return cls(vehicle.imu.accel_noise_sigma_mps2, vehicle.imu.gyro_noise_sigma_radps, bias, rng, noisy,
-                   1.0 / vehicle.imu.rate_hz)
+        dt = 1.0 / vehicle.imu.rate_hz
+        payload = None
+        if vehicle.payload_accelerometer is not None:
+            payload = PayloadSensor(vehicle.payload_accelerometer, dt, rng.spawn(1)[0], noisy)
+        return cls(vehicle.imu.accel_noise_sigma_mps2, vehicle.imu.gyro_noise_sigma_radps, bias, rng, noisy, dt,
+                   payload)
 
     def measure(self, x, specific_force) -> Measurements:
         n = self.rng.standard_normal(19).tolist() if self.noisy else [0.0] * 19
@@ -65,7 +81,30 @@ class SensorModel:
         vel_true = ned_velocity(x)
         vel = tuple(vel_true[i] + VELOCITY_SIGMA_MPS * n[12 + i] for i in range(3))
         servo = tuple(x[13 + i] + SERVO_READBACK_SIGMA_US * n[15 + i] for i in range(4))
-        return Measurements(gyro, acc, q, pos, vel, servo)
+        payload = None if self.payload is None else self.payload.read(specific_force)
+        return Measurements(gyro, acc, q, pos, vel, servo, payload)
+
+
+class PayloadSensor:
+    """The payload accelerometer read once per control step (module docstring)."""
+
+    def __init__(self, spec, control_dt_s: float, rng: np.random.Generator, noisy: bool = True):
+        read_hz = min(spec.rate_hz, 1.0 / control_dt_s)
+        self.sigma_mps2 = spec.accel_noise_density_mps2_rthz * math.sqrt(read_hz / 2.0)
+        self.hold_s = 1.0 / spec.rate_hz
+        self.control_dt_s = control_dt_s
+        self.rng = rng
+        self.noisy = noisy
+        self.since_s = math.inf
+        self.last: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def read(self, specific_force) -> tuple[float, float, float]:
+        self.since_s += self.control_dt_s
+        if self.since_s + 1e-12 >= self.hold_s:
+            self.since_s = 0.0
+            n = self.rng.standard_normal(3) * self.sigma_mps2 if self.noisy else np.zeros(3)
+            self.last = tuple(float(specific_force[i] + n[i]) for i in range(3))
+        return self.last
 
 
 def ned_velocity(x) -> tuple[float, float, float]:

@@ -20,6 +20,9 @@ from zgtool.dynamics.model import build_model
 from zgtool.sim.sensors import GustModel, SensorModel
 
 TRUE_ACC = ("true_acc_x_mps2", "true_acc_y_mps2", "true_acc_z_mps2")
+#: SPEC 4.1 optional payload accelerometer columns (the same tuple as zgtool.io.flightlog's
+#: PAYLOAD_ACC once that module names it).
+PAYLOAD_ACC = ("payload_acc_x_mps2", "payload_acc_y_mps2", "payload_acc_z_mps2")
 
 
 @dataclass(frozen=True)
@@ -150,15 +153,20 @@ class _Recorder:
         self.t: list[float] = []
         self.rows: list[tuple] = []
         self.modes: list[str] = []
+        self.payload: list[tuple] = []
 
     def add(self, t, x, meas, sf, decision) -> None:
         self.t.append(t)
         self.modes.append(decision.mode)
         self.rows.append((*meas.accel, *meas.gyro, *meas.q, *meas.pos, *meas.vel, *decision.commands,
                           *meas.servo_pos_us, *sf, float(decision.mixer_level)))
+        if meas.payload_accel is not None:
+            self.payload.append(meas.payload_accel)
 
     def flight_log(self) -> FlightLog:
         data = np.asarray(self.rows, dtype=float)
         channels = {name: data[:, i] for i, name in enumerate(self.NAMES)}
+        if self.payload:
+            channels.update(zip(PAYLOAD_ACC, np.asarray(self.payload, dtype=float).T))
         return FlightLog(np.asarray(self.t), channels, np.asarray(self.modes, dtype=object),
                          source="<zgtool simulate>", meta={"format": "simulation"})
