@@ -86,11 +86,20 @@ class GroundBiasEstimator:
     def bias_mps2(self) -> tuple[float, float, float]:
         return tuple(v / self.n for v in self.sum) if self.n else (0.0, 0.0, 0.0)
 
+    def remove(self, accel) -> tuple[float, float, float]:
+        b = self.bias_mps2
+        return (accel[0] - b[0], accel[1] - b[1], accel[2] - b[2])
+
     def corrected(self, m: "Measurements") -> "Measurements":
         if not self.n:
             return m
-        b = self.bias_mps2
-        return dataclasses.replace(m, accel=(m.accel[0] - b[0], m.accel[1] - b[1], m.accel[2] - b[2]))
+        return dataclasses.replace(m, accel=self.remove(m.accel))
+
+
+def zero_g_accel_z(m: Measurements) -> float:
+    """Body-z specific force the 0-g loop and the boost's drag observer use: the payload
+    accelerometer when the vehicle has one (16x less noise than the IMU's, SPEC 3), else the IMU."""
+    return m.accel[2] if m.payload_accel is None else m.payload_accel[2]
 
 
 @dataclass
@@ -130,6 +139,7 @@ class FlightComputer:
                                             vehicle.servo.neutral_us)
         self.drag_error = DragObserver(model, vehicle, dt)
         self.accel_bias = GroundBiasEstimator()
+        self.payload_bias = GroundBiasEstimator()
         self.yaw_sp = 0.0
         self.faults_detected: list[tuple[int, float]] = []
         self.geofence_events: list[tuple[float, str]] = []
@@ -138,21 +148,25 @@ class FlightComputer:
     def step(self, t: float, m: Measurements) -> Decision:
         if self.mission.mode in ("manual", "countdown") and not self.mission.completed:
             self.accel_bias.observe(m.accel, m.q)
+            if m.payload_accel is not None:
+                self.payload_bias.observe(m.payload_accel, m.q)
         m = self.accel_bias.corrected(m)
+        if m.payload_accel is not None and self.payload_bias.n:
+            m = dataclasses.replace(m, payload_accel=self.payload_bias.remove(m.payload_accel))
         rpy = to_euler(*m.q)
         alt, climb = -m.pos[2], -m.vel[2]
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
         if self.mission.mode == "ascent":
-            self.drag_error.step(m.accel[2], m.servo_pos_us, self._coast_drag_n(m, density), ratio)
+            self.drag_error.step(zero_g_accel_z(m), m.servo_pos_us, self._coast_drag_n(m, density), ratio)
         gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == "ascent" else 0.0
         mode = self.mission.step(t, alt, climb, gain, density)
         if mode == "terminate":
             self.last_commands = [self.vehicle.servo.neutral_us] * 4
             return Decision(self.last_commands, mode, True, False, 0)
         if mode == "microgravity" and self.mission.entered_s == t:
-            self.zero_g.reset(m.accel[2])
+            self.zero_g.reset(zero_g_accel_z(m))
         collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio)
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
@@ -189,7 +203,7 @@ class FlightComputer:
         if mode in ("manual", "countdown") and not self.mission.completed:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
         if mode == "microgravity":
-            return self.zero_g.step(m.accel[2], self._coast_thrust_n(m, density)), (0.0, 0.0)
+            return self.zero_g.step(zero_g_accel_z(m), self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
         if mode in ("ascent", "braking"):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
