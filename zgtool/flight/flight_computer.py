@@ -69,6 +69,8 @@ class GroundBiasEstimator:
     """Accelerometer bias from the wait on the ground before the ascent (as flight controllers
     calibrate at rest): at rest the specific force is R(q)^T [0, 0, -g0], so the mean of the
     reading less that is the bias; 5 s at 250 Hz averages the white noise down by sqrt(1250).
+    Only the countdown counts: in the manual second before it the skids are still settling
+    (the first 0.1 s bounce alone would leave 3e-4 g of false bias, a third of the 0-g budget).
     The estimate is then subtracted from every reading the flight computer uses."""
 
     def __init__(self):
@@ -146,7 +148,7 @@ class FlightComputer:
         self.last_commands = [vehicle.servo.neutral_us] * 4
 
     def step(self, t: float, m: Measurements) -> Decision:
-        if self.mission.mode in ("manual", "countdown") and not self.mission.completed:
+        if self.mission.mode == "countdown":
             self.accel_bias.observe(m.accel, m.q)
             if m.payload_accel is not None:
                 self.payload_bias.observe(m.payload_accel, m.q)
