@@ -57,8 +57,9 @@ def tune_command(
                                                            help="Maximum angle step overshoot (%).")] = 20.0,
         derivative_cutoff_hz: Annotated[float, typer.Option("--derivative-cutoff-hz",
                                                             help="PID derivative filter cutoff (Hz).")] = 20.0,
-        accel_filter_hz: Annotated[float, typer.Option("--accel-filter-hz",
-                                                       help="Accelerometer low-pass of the 0-g loop (Hz).")] = 5.0,
+        accel_filter_hz: Annotated[Optional[float], typer.Option(
+            "--accel-filter-hz", help="Accelerometer low-pass of the 0-g loop (Hz); default: the one whose "
+                                      "predicted coast g-level is lowest for the vehicle's sensor.")] = None,
 ) -> None:
     """Tune the cascaded attitude PID (rate loop first, then the angle loop around it, for roll,
     pitch and yaw) and the microgravity specific-force PI on the simulator's model linearized

@@ -114,8 +114,10 @@ class Decision:
 
 
 class FlightComputer:
-    def __init__(self, vehicle, model: VehicleModel, gains: GainSet, dt: float):
+    def __init__(self, vehicle, model: VehicleModel, gains: GainSet, dt: float, quantize_pwm: bool = True):
+        """``quantize_pwm`` False emits fractional microseconds (the noise budget's ideal PWM)."""
         self.vehicle, self.model, self.dt = vehicle, model, dt
+        self.quantize_pwm = quantize_pwm
         af = vehicle.airframe
         self.mass = af.mass_kg
         self.inverter = ThrustInverter(vehicle, model)
@@ -251,7 +253,10 @@ class FlightComputer:
         positions, level = rotor_positions(self.vehicle, self.model, self.inverter, collective / 4.0, torque, ratio,
                                            mode)
         cmds = self.compensator.step(positions)
-        cmds = [self.inverter.quantize(c, i + 1) for i, c in enumerate(cmds)]
+        if self.quantize_pwm:
+            cmds = [self.inverter.quantize(c, i + 1) for i, c in enumerate(cmds)]
+        elif not self.model.fixed_pitch:
+            cmds = [min(self.inverter.cmd_hi, max(self.inverter.cmd_lo, c)) for c in cmds]
         self.last_commands = cmds
         return Decision(cmds, mode, False, mode == "braking", level)
 

@@ -37,6 +37,7 @@ class SimConfig:
     gust_sigma_mps: float = 0.0
     gust_correlation_s: float = 2.0
     linger_s: float = 1.0               # keep logging this long after the mission ends
+    pwm_quantization: bool = True       # False: fractional-us commands (noise budget, zgtool.sim.budget)
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -84,7 +85,7 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     step = STEPPERS[config.integrator]
     p = model.plant
     pv, tt, qt = p.packed
-    fc = FlightComputer(vehicle, fc_model, gains, ctrl_dt)
+    fc = FlightComputer(vehicle, fc_model, gains, ctrl_dt, config.pwm_quantization)
     x = np.array(initial_state(truth))
     if model.fixed_pitch:
         x[13:17] = 0.0

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from zgtool.control.gains import GainSet, gains_from_mapping, load_gains
 from zgtool.io.cache import cached_json, content_key
+from zgtool.tuning.zero_g import DESIGN_REVISION
 from zgtool.version import __version__
 
 #: Tuned gains per vehicle, keyed by the vehicle's content (its numbers, file paths and fitted
@@ -31,7 +32,7 @@ def vehicle_key(vehicle) -> str:
     """Content hash of everything tuning reads: the vehicle's numbers and its fitted curve."""
     curve = vehicle.thrust_curve.curve
     curve_text = "" if curve is None else json.dumps(curve.to_dict(), sort_keys=True, default=str)
-    return content_key("gains", __version__, repr(vehicle), curve_text)
+    return content_key("gains", __version__, DESIGN_REVISION, repr(vehicle), curve_text)
 
 
 def _tuned_dict(vehicle) -> dict:

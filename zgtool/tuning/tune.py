@@ -18,9 +18,10 @@ with scipy.optimize (bounded scalar minimization and Brent root finding):
   L is C P but the setpoint sees only kp + ki / s;
 * yaw is tuned at hover, where dQ/dT is large; in the coast (0 N) the reaction torque is even in
   blade pitch, dQ/dT is near zero and the yaw loop gain collapses (see `coast_yaw_note`);
-* vertical loop: PI with the largest integral gain the margins allow (a drag change that ramps at
-  r m/s^3 leaves a steady error r / ki in a type-1 loop, Franklin, Powell & Emami-Naeini,
-  Feedback Control of Dynamic Systems, 7th ed., sec. 4.2), kp chosen for the best disk margin.
+* vertical loop: PI inside the margins, kp chosen for the best disk margin; the accelerometer
+  filter and the integral gain are the pair whose predicted coast g-level is lowest for the
+  vehicle's sensor noise, servo lag and PWM rounding (`zgtool.tuning.zero_g`), unless the
+  filter is given (then the largest integral gain the margins allow).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from zgtool.errors import ZgtoolError
 from zgtool.flight.inversion import ServoCompensator
 from zgtool.tuning import loops
 from zgtool.tuning.linearize import OperatingPoint, operating_points
+from zgtool.tuning.zero_g import ZeroGDesign, design_zero_g, tune_vertical
 
 INTEGRAL_MAX = 0.3       # PI zero at most 0.3 w_c: its phase lag at w_c stays under 17 deg
 INTEGRAL_MIN = 0.1       # and at least 0.1 w_c: a torque disturbance decays within ~10 / w_c
@@ -59,7 +61,7 @@ class TuneSpec:
     rate_settling_s: float | None = None        # None: SETTLING_PERIODS crossover periods
     angle_settling_s: float | None = None
     derivative_cutoff_hz: float = 20.0
-    accel_filter_hz: float = 5.0
+    accel_filter_hz: float | None = None        # None: chosen for the sensor (zgtool.tuning.zero_g)
 
     def __post_init__(self):
         if not 0.0 < self.phase_margin_deg < 90.0:
@@ -102,6 +104,8 @@ class TuneResult:
     servo_limit_hz: float
     #: python-control loops: name -> (open loop L, closed loop), for the figures
     linear: dict = field(default_factory=dict, compare=False, repr=False)
+    #: the 0-g loop's noise trade (None when the accelerometer filter was given)
+    zero_g: ZeroGDesign | None = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict:
         out = {}
@@ -120,6 +124,7 @@ class TuneResult:
                                  "ramp_error_per_mps3_s": 1.0 / v.ki}
         out["derivative_cutoff_hz"] = self.gains.derivative_cutoff_hz
         out["accel_filter_hz"] = self.gains.accel_filter_hz
+        out["zero_g_trade"] = None if self.zero_g is None else self.zero_g.to_dict()
         out["servo_limit_hz"] = self.servo_limit_hz
         out["operating_points"] = {"hover": self.hover.to_dict(), "coast": self.coast.to_dict()}
         out["coast_yaw_note"] = coast_yaw_note(self.hover, self.coast)
@@ -237,27 +242,6 @@ def tune_angle(ax: _Axis, rate: Pid, spec: TuneSpec, wc_rate: float, axis: str) 
     return Pid(kp=slack(wc_max)[1])
 
 
-def tune_vertical(act: loops.Actuator, gain: float, spec: TuneSpec, w: np.ndarray) -> Pid:
-    """PI on the specific-force loop: the largest ki with the margins, kp for the best disk margin."""
-    wa = 2.0 * math.pi * spec.accel_filter_hz
-    plant = gain * loops.actuator_fr(act, w) / (1j * w / wa + 1.0)
-
-    def best_kp(ki):
-        res = minimize_scalar(lambda kp: -loops.margins_fr(loops.pid_fr(kp, ki, 0.0, 1.0, w) * plant, w).disk_margin,
-                              bounds=(0.0, 3.0), method="bounded", options={"xatol": 1e-4})
-        kp = float(res.x)
-        return loops.margins_fr(loops.pid_fr(kp, ki, 0.0, 1.0, w) * plant, w).feasible(
-            spec.phase_margin_deg, spec.gain_margin_db), kp
-
-    lo, hi = 0.05, 200.0
-    if best_kp(lo)[0] < 0.0:
-        raise ZgtoolError(f"phase margin {spec.phase_margin_deg:g} deg / gain margin {spec.gain_margin_db:g} dB: "
-                          "not reachable by the vertical specific-force loop (accelerometer filter "
-                          f"{spec.accel_filter_hz:g} Hz, servo lag, sample delay)")
-    ki = 0.999 * brentq(lambda x: best_kp(x)[0], lo, hi, xtol=1e-3) if best_kp(hi)[0] < 0.0 else hi
-    return Pid(kp=best_kp(ki)[1], ki=ki)
-
-
 # ---------------------------------------------------------------- assembly and report
 def _setup(vehicle, spec: TuneSpec, model=None):
     hover, coast = operating_points(vehicle, model)
@@ -285,10 +269,20 @@ def _design(vehicle, spec: TuneSpec, model=None):
         rate = tune_rate(ax, spec, wc_max, name)
         wc_rate = _rate_margins(ax, rate).crossover_radps
         pids[name] = AxisGains(rate=rate, angle=tune_angle(ax, rate, spec, wc_rate, name))
-    vertical = tune_vertical(act, hover.vertical_gain, spec, w)
+    vertical, filter_hz, zero_g = _design_vertical(vehicle, spec, hover, act, w)
     gs = GainSet(**pids, vertical_accel=vertical, derivative_cutoff_hz=spec.derivative_cutoff_hz,
-                 accel_filter_hz=spec.accel_filter_hz, source="zgtool tune")
-    return gs, hover, coast, act, w, axes, wc_max
+                 accel_filter_hz=filter_hz, source="zgtool tune")
+    return gs, hover, coast, act, w, axes, wc_max, zero_g
+
+
+def _design_vertical(vehicle, spec: TuneSpec, hover, act, w) -> tuple[Pid, float, ZeroGDesign | None]:
+    """The 0-g loop: at the given accelerometer filter, or (default) the filter and PI whose
+    predicted coast g-level is lowest for the vehicle's sensor (zgtool.tuning.zero_g)."""
+    pm, gm = spec.phase_margin_deg, spec.gain_margin_db
+    if spec.accel_filter_hz is not None:
+        return tune_vertical(act, hover.vertical_gain, spec.accel_filter_hz, pm, gm, w), spec.accel_filter_hz, None
+    design = design_zero_g(vehicle, hover.vertical_gain, act, w, pm, gm)
+    return design.chosen.gains, design.chosen.filter_hz, design
 
 
 def tune_gains(vehicle, spec: TuneSpec | None = None, model=None) -> GainSet:
@@ -349,7 +343,7 @@ def _check(rep: LoopReport, spec: TuneSpec, overshoot: float, settling: float | 
 def tune(vehicle, spec: TuneSpec | None = None, model=None) -> TuneResult:
     """Tune every loop and report gains, margins, disk margins, step metrics, tau sensitivity."""
     spec = spec or TuneSpec()
-    gs, hover, coast, act, w, axes, wc_max = _design(vehicle, spec, model)
+    gs, hover, coast, act, w, axes, wc_max, zero_g = _design(vehicle, spec, model)
     objs = linear_loops(gs, axes, act, hover.vertical_gain)
     reports = {}
     for name, ax in axes.items():
@@ -363,7 +357,7 @@ def tune(vehicle, spec: TuneSpec | None = None, model=None) -> TuneResult:
         _check(reports[f"{name}.angle"], spec, spec.angle_overshoot_pct, spec.angle_settling_s)
     vs = {}
     for f in (0.7, 1.3):
-        wa = 2.0 * math.pi * spec.accel_filter_hz
+        wa = 2.0 * math.pi * gs.accel_filter_hz
         v = gs.vertical_accel
         m = loops.margins_fr(loops.pid_fr(v.kp, v.ki, 0.0, 1.0, w) * hover.vertical_gain
                              * loops.actuator_fr(act.scaled(f), w) / (1j * w / wa + 1.0), w)
@@ -372,4 +366,5 @@ def tune(vehicle, spec: TuneSpec | None = None, model=None) -> TuneResult:
     reports["vertical_accel"] = _report("vertical_accel", gs.vertical_accel, *objs["vertical_accel"], w,
                                         40.0 / gs.vertical_accel.ki, vs)
     return TuneResult(gains=gs, loops=reports, hover=hover, coast=coast, spec=spec,
-                      servo_limit_hz=1.0 / (2.0 * math.pi * vehicle.servo.time_constant_s), linear=objs)
+                      servo_limit_hz=1.0 / (2.0 * math.pi * vehicle.servo.time_constant_s), linear=objs,
+                      zero_g=zero_g)
