@@ -19,6 +19,7 @@ from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionPlan
+from zgtool.flight.estimator import ZeroGModelEstimator
 from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, SERVO_READBACK_SIGMA_US, VehicleModel
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -37,6 +38,9 @@ CRITICAL_MARGIN_M = 1.0
 DRAG_UNCERTAINTY = 0.3
 #: Time on the ground in manual before the pilot flips the mission switch (s).
 MANUAL_BEFORE_SWITCH_S = 1.0
+#: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
+#: its effect on the rotors) is a force its model does not have.
+ESTIMATOR_CLEAR_M = 2.0
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = ("ascent", "microgravity", "braking", "hold", "abort")
 
@@ -104,6 +108,30 @@ def zero_g_accel_z(m: Measurements) -> float:
     return m.accel[2] if m.payload_accel is None else m.payload_accel[2]
 
 
+def zero_g_sensor_sigma(vehicle) -> float:
+    """Per-reading white-noise sigma of the sensor ``zero_g_accel_z`` reads (m/s^2)."""
+    pay = vehicle.payload_accelerometer
+    if pay is None:
+        return vehicle.imu.accel_noise_sigma_mps2
+    return pay.accel_noise_density_mps2_rthz * math.sqrt(min(pay.rate_hz, vehicle.imu.rate_hz) / 2.0)
+
+
+def measured_thrust_n(plant, servo_pos_us) -> float:
+    """Total static thrust (N, stand density) at the measured actuator positions."""
+    if plant.fixed_pitch:
+        return sum(plant.kt_n_per_radps2 * s * s for s in servo_pos_us)
+    return sum(curve_lookup(plant, s)[0] for s in servo_pos_us)
+
+
+def thrust_readback_sigma_n(model: VehicleModel) -> float:
+    """1-sigma of the total thrust the servo read-back noise puts into measured_thrust_n: four
+    independent rotors at the curve's steepest slope (a bound: the filter trusts it no more)."""
+    if model.fixed_pitch:
+        return 2.0 * SERVO_READBACK_SIGMA_US * 2.0 * model.plant.kt_n_per_radps2 * model.max_rotor_speed_radps
+    slope = max(abs(b - a) for a, b in zip(model.plant.thrust_table, model.plant.thrust_table[1:]))
+    return 2.0 * SERVO_READBACK_SIGMA_US * slope / model.plant.table_step_us
+
+
 @dataclass
 class Decision:
     commands: list[float]
@@ -141,7 +169,8 @@ class FlightComputer:
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else vehicle.servo.time_constant_s,
                                             0.0 if model.fixed_pitch else vehicle.servo.deadband_us, dt,
                                             vehicle.servo.neutral_us)
-        self.drag_error = DragObserver(model, vehicle, dt)
+        self.model_estimator = ZeroGModelEstimator(self.mass, dt, zero_g_sensor_sigma(vehicle),
+                                                   thrust_readback_sigma_n(model))
         self.accel_bias = GroundBiasEstimator()
         self.payload_bias = GroundBiasEstimator()
         self.yaw_sp = 0.0
@@ -162,8 +191,9 @@ class FlightComputer:
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == "ascent":
-            self.drag_error.step(zero_g_accel_z(m), m.servo_pos_us, self._coast_drag_n(m, density), ratio)
+        if self.mission.mode in ("ascent", "microgravity") and alt > ESTIMATOR_CLEAR_M:
+            self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
+                                        ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
         gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == "ascent" else 0.0
         mode = self.mission.step(t, alt, climb, gain, density)
         if mode == "terminate":
@@ -207,7 +237,8 @@ class FlightComputer:
         if mode in ("manual", "countdown") and not self.mission.completed:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
         if mode == "microgravity":
-            return self.zero_g.step(zero_g_accel_z(m), self._coast_thrust_n(m, density)), (0.0, 0.0)
+            accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
+            return self.zero_g.step(accel_z, self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
         if mode in ("ascent", "braking"):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
@@ -216,9 +247,9 @@ class FlightComputer:
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
 
     def _coast_thrust_n(self, m: Measurements, density: float) -> float:
-        """Feed-forward thrust of the 0-g coast: the modelled drag, corrected by the drag error
-        the observer measured in the boost."""
-        return self._coast_drag_n(m, density) * (1.0 + self.drag_error.relative_error)
+        """Feed-forward thrust of the 0-g coast: the modelled drag through the drag and thrust
+        errors the model estimator has learnt in the boost and the coast (zgtool.flight.estimator)."""
+        return self.model_estimator.feedforward_n(self._coast_drag_n(m, density))
 
     def _coast_drag_n(self, m: Measurements, density: float) -> float:
         """Thrust (N, up +) that cancels the body-z drag at the estimated airspeed."""
@@ -278,36 +309,3 @@ def rotor_positions(vehicle, model: VehicleModel, inverter: ThrustInverter, per_
         u_lo = max(u_lo, 0.0)
     *thrusts, level = mix(torque[0] / (4.0 * af.arm_y_m), torque[1] / (4.0 * af.arm_x_m), yaw, per_rotor_n, u_lo, u_hi)
     return [inverter.position(u / ratio) for u in thrusts], level
-
-
-class DragObserver:
-    """Disturbance observer of the body-z drag model during the boost (a drag coefficient that
-    is off is the largest error the 0-g feed-forward meets): d = a_z,measured - (D_model -
-    sum T(servo positions)) / m compares the accelerometer with the force the model predicts from
-    the *measured* servo positions, so the servos' lag does not enter and the estimate sits
-    outside the thrust loop (disturbance-observer control: Ohishi, Nakao, Ohnishi & Miyachi, IEEE
-    Trans. Ind. Electron. 34(1), 1987; Chen et al., IEEE Trans. Ind. Electron. 63(2), 2016). It
-    is kept as a relative drag error, low-passed while the drag is large (good signal over the
-    servo read-back noise), so the coast's feed-forward scales with the speed squared; in the
-    coast itself it is frozen and the specific-force loop's integrator takes the rest."""
-
-    FILTER_HZ = 1.0
-    MIN_DRAG_N = 30.0
-
-    def __init__(self, model: VehicleModel, vehicle, dt: float):
-        self.plant = model.plant
-        self.mass = vehicle.airframe.mass_kg
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * self.FILTER_HZ * dt)
-        self.relative_error = 0.0
-
-    def step(self, accel_z: float, servo_pos_us, drag_z_n: float, ratio: float) -> None:
-        if abs(drag_z_n) < self.MIN_DRAG_N:
-            return
-        p = self.plant
-        if p.fixed_pitch:
-            thrust = sum(p.kt_n_per_radps2 * s * s for s in servo_pos_us)
-        else:
-            thrust = sum(curve_lookup(p, s)[0] for s in servo_pos_us)
-        predicted = (drag_z_n - thrust * ratio) / self.mass
-        observed = self.mass * (accel_z - predicted) / drag_z_n
-        self.relative_error += self.alpha * (observed - self.relative_error)

@@ -1,0 +1,84 @@
+"""Estimator of the 0-g loop's model: a Kalman filter fusing the accelerometer's body-z specific
+force with the force model the feed-forward uses, during the boost and the coast.
+
+Model of the measurement (body z, FRD, so a thrust T up gives -T/m):
+
+    a_meas = (D (1 + d_drag) - T (1 + d_thrust)) / m + b + v,
+
+D the modelled body-z drag force at the estimated airspeed, T the thrust the static curve gives
+at the *measured* servo positions (so the servos' lag does not enter), and three slow states,
+each a random walk: d_drag the relative error of the drag coefficient (C_d is not measured on
+each build), d_thrust the relative error of the thrust curve (stand density, blade wear), b the
+accelerometer's residual bias after the ground calibration. The measurement noise v is the
+accelerometer's white noise plus the servo read-back noise carried through the curve's slope.
+Linear in the states, so the filter is the plain Kalman filter (Kalman, "A new approach to linear
+filtering and prediction problems", J. Basic Eng. 82(1), 1960; predict P += Q, update with
+K = P H^T / (H P H^T + R), in Simon, Optimal State Estimation, Wiley 2006, sec. 5.1).
+
+Observability: in the coast T follows D (that is the loop's job), so there only d_drag - d_thrust
+is seen; the boost, where T is full thrust and D grows from zero, separates them, and b is the
+part that does not scale with either. The feed-forward then asks the static inversion for
+T_ff = D (1 + d_drag) / (1 + d_thrust): the thrust that, through the curve as it really is,
+cancels the drag as it really is; the loop's feedback is left with what the model cannot know
+(gusts, rounding) and reads the accelerometer less its estimated bias.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Initial 1-sigma of the states: drag coefficient (the flight computer's DRAG_UNCERTAINTY is 2
+#: sigma of 15 %), thrust curve (a stand fit at another density and day: 5 %), bias after the
+#: ground calibration (m/s^2; what 5 s of countdown leaves, plus drift).
+INITIAL_SIGMA = (0.15, 0.05, 2e-3)
+#: Random-walk densities (per sqrt(s)): slow states, but allowed to move so that a model that is
+#: wrong in shape (not only in scale) is tracked over the coast's few seconds.
+WALK_PER_RTS = (0.01, 0.005, 1e-4)
+
+
+class ZeroGModelEstimator:
+    """States [d_drag, d_thrust, bias_mps2]; ``update`` once per control step in the boost and coast."""
+
+    def __init__(self, mass_kg: float, dt: float, accel_sigma_mps2: float, thrust_sigma_n: float):
+        self.mass = mass_kg
+        self.x = np.zeros(3)
+        self.P = np.diag(np.square(INITIAL_SIGMA))
+        self.Q = np.diag(np.square(WALK_PER_RTS)) * dt
+        self.r_accel = accel_sigma_mps2 ** 2
+        self.thrust_sigma_n = thrust_sigma_n
+
+    @property
+    def drag_error(self) -> float:
+        return float(self.x[0])
+
+    @property
+    def thrust_error(self) -> float:
+        return float(self.x[1])
+
+    @property
+    def bias_mps2(self) -> float:
+        return float(self.x[2])
+
+    def update(self, accel_z: float, drag_n: float, thrust_n: float) -> None:
+        """One predict and update: ``drag_n`` the modelled body-z drag force (N, down +),
+        ``thrust_n`` the curve's thrust at the measured servo positions (N, up +)."""
+        m = self.mass
+        self.P += self.Q
+        h = np.array([drag_n / m, -thrust_n / m, 1.0])
+        y = accel_z - (drag_n - thrust_n) / m - h @ self.x
+        r = self.r_accel + (self.thrust_sigma_n / m) ** 2
+        ph = self.P @ h
+        k = ph / (h @ ph + r)
+        self.x += k * y
+        # Joseph form keeps P symmetric and positive (Simon 2006, eq. 5.19)
+        i_kh = np.eye(3) - np.outer(k, h)
+        self.P = i_kh @ self.P @ i_kh.T + r * np.outer(k, k)
+
+    def feedforward_n(self, drag_n: float) -> float:
+        """Thrust (model curve, N up) that cancels the drag as the filter believes it is."""
+        return drag_n * (1.0 + self.x[0]) / max(1.0 + self.x[1], 0.5)
+
+    def sigma(self) -> tuple[float, float, float]:
+        return tuple(math.sqrt(max(v, 0.0)) for v in np.diag(self.P))
