@@ -45,6 +45,8 @@ def simulate_command(
                                                     help="With --monte-carlo: one random fault per run.")] = False,
         replay: Annotated[Optional[Path], typer.Option("--replay", dir_okay=False,
                                                        help="Replay a recorded flight (CSV or ULog).")] = None,
+        budget: Annotated[bool, typer.Option("--budget", help="Noise budget: fly once more with each contributor "
+                                             "off in turn; print each one's share of the coast's residual.")] = False,
 ) -> None:
     """Fly the microgravity mission in the 6-DOF simulator and write the run folder: flight CSV
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
@@ -63,6 +65,8 @@ def simulate_command(
                        sensor_noise=not no_noise)
     gain_set = resolve_gains(veh, gains)
     out = out or _default_out()
+    if budget:
+        return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json)
     _single(veh, gain_set, config, seed, out, json)
@@ -135,3 +139,25 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
     table.add_row("false alarms", str(summary["false_alarms"]))
     console.print(table)
     console.print(f"wrote {out}/ (monte_carlo.csv, monte_carlo.json, monte_carlo.png)")
+
+
+def _budget(veh, gain_set, config, seed, json) -> None:
+    from zgtool.sim.budget import CONTRIBUTORS, run_budget
+
+    with _progress(len(CONTRIBUTORS), "missions") as bar:
+        task = bar.add_task("budget", total=len(CONTRIBUTORS))
+        result = run_budget(veh, gain_set, config, seed, progress=lambda k: bar.update(task, completed=k))
+    d = result.to_dict()
+    write_json_opt(json, d)
+    table = Table(title=f"noise budget of the coast (true specific force), seed {seed}")
+    for col in ("switched off", "coast rms (g)", f"best {result.required_s:g} s level (g)", "share of variance"):
+        table.add_column(col, justify="left" if col == "switched off" else "right")
+    table.add_row("nothing (the mission)", f"{result.rms_g:.2e}", _level(result.best_level_g), "")
+    for line in result.lines:
+        table.add_row(line.contributor, f"{line.rms_g:.2e}", _level(line.best_level_g), f"{100 * line.share:.0f} %")
+    console.print(table)
+    console.print(f"largest contributor: {result.largest}")
+
+
+def _level(value) -> str:
+    return "-" if value is None else f"{value:.2e}"

@@ -15,9 +15,13 @@ Linear in the states, so the filter is the plain Kalman filter (Kalman, "A new a
 filtering and prediction problems", J. Basic Eng. 82(1), 1960; predict P += Q, update with
 K = P H^T / (H P H^T + R), in Simon, Optimal State Estimation, Wiley 2006, sec. 5.1).
 
-Observability: in the coast T follows D (that is the loop's job), so there only d_drag - d_thrust
-is seen; the boost, where T is full thrust and D grows from zero, separates them, and b is the
-part that does not scale with either. The feed-forward then asks the static inversion for
+Observability: the boost, where T is full thrust and D grows from zero, separates d_drag and
+d_thrust; in the coast T follows D (that is the loop's job), so there only their ratio is seen
+(the states may wander together along the unseen direction without changing the feed-forward),
+and b shows near the apex, where both forces are small. The random walks are set so that the
+feed-forward keeps tracking a model that is wrong in shape over the coast's few seconds: walks
+a third the size separate the states better on paper but left the reference mission's best 4 s
+level higher (median of seeds 0-3: 3.1e-4 against 2.7e-4 g). The feed-forward then asks the static inversion for
 T_ff = D (1 + d_drag) / (1 + d_thrust): the thrust that, through the curve as it really is,
 cancels the drag as it really is; the loop's feedback is left with what the model cannot know
 (gusts, rounding) and reads the accelerometer less its estimated bias.

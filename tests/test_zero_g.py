@@ -1,0 +1,162 @@
+"""The 0-g phase: payload accelerometer, the loop's bandwidth trade, its model estimator, the noise
+budget's switches, and the seed's headline on the reference mission."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from zgtool.dynamics.model import build_model
+from zgtool.flight.estimator import ZeroGModelEstimator
+from zgtool.flight.flight_computer import FlightComputer
+from zgtool.report.microgravity import score_flight
+from zgtool.sim.actuators import ServoChain
+from zgtool.sim.budget import CONTRIBUTORS, run_budget, switched_off
+from zgtool.sim.sensors import PayloadSensor, SensorModel
+from zgtool.sim.simulator import PAYLOAD_ACC, TRUE_ACC, SimConfig, initial_state, simulate_mission
+from zgtool.tuning.defaults import resolve_gains
+
+
+@pytest.fixture(scope="module")
+def imu_only(reference_vehicle):
+    return dataclasses.replace(reference_vehicle, payload_accelerometer=None)
+
+
+def test_payload_reading_sigma_is_its_density_over_the_control_band(reference_vehicle):
+    # 1 kHz sensor read as the mean over a 4 ms control step: sigma = d sqrt(250 / 2)
+    spec = reference_vehicle.payload_accelerometer
+    sensor = PayloadSensor(spec, 1.0 / 250.0, np.random.default_rng(1))
+    reads = np.array([sensor.read((0.0, 0.0, -9.8)) for _ in range(20000)])
+    expected = spec.accel_noise_density_mps2_rthz * math.sqrt(125.0)
+    # 20000 samples: the sample std is within 3 % (5 sigma of its 0.5 % standard error)
+    assert np.std(reads, axis=0) == pytest.approx([expected] * 3, rel=0.03)
+    assert np.mean(reads[:, 2]) == pytest.approx(-9.8, abs=5 * expected / math.sqrt(20000))
+
+
+def test_slow_payload_sensor_holds_its_sample(reference_vehicle):
+    spec = dataclasses.replace(reference_vehicle.payload_accelerometer, rate_hz=125.0)
+    sensor = PayloadSensor(spec, 1.0 / 250.0, np.random.default_rng(2))
+    reads = [sensor.read((0.0, 0.0, 0.0))[0] for _ in range(6)]
+    assert reads[0] == reads[1] and reads[2] == reads[3] and reads[1] != reads[2]
+
+
+def test_payload_sensor_leaves_the_imu_draws_unchanged(reference_vehicle, imu_only):
+    x = initial_state(reference_vehicle)
+    with_payload = SensorModel.for_vehicle(reference_vehicle, (0.0, 0.0, 0.0), np.random.default_rng(3))
+    without = SensorModel.for_vehicle(imu_only, (0.0, 0.0, 0.0), np.random.default_rng(3))
+    for _ in range(5):
+        a, b = with_payload.measure(x, (0.0, 0.0, -9.8)), without.measure(x, (0.0, 0.0, -9.8))
+        assert a.accel == b.accel and a.gyro == b.gyro and a.payload_accel is not None and b.payload_accel is None
+
+
+def test_zero_g_design_slows_the_loop_for_a_noisy_sensor(reference_vehicle, imu_only):
+    from zgtool.tuning.tune import tune
+
+    payload, imu = tune(reference_vehicle).zero_g, tune(imu_only).zero_g
+    assert payload.sensor == "payload_accelerometer" and imu.sensor == "imu"
+    # 16x the noise density: the trade gives up integral gain (bandwidth) to pass less of it
+    assert imu.chosen.gains.ki < 0.5 * payload.chosen.gains.ki
+    # and the IMU's noise is its largest predicted term, the payload sensor's is not
+    assert imu.chosen.sensor_g > max(imu.chosen.quantization_g, imu.chosen.feedforward_g)
+    assert payload.chosen.sensor_g < payload.chosen.feedforward_g
+    assert payload.chosen.level_g == min(c.level_g for c in payload.candidates)
+
+
+def test_model_estimator_learns_the_model_errors(rng):
+    # a boost (full thrust, drag growing with speed squared) then a coast (thrust following
+    # drag): the truth has C_d 20 % high, thrust 4 % low and a 2e-3 m/s^2 bias (1 prior sigma)
+    m, dt, sigma, thrust_sigma = 9.0, 0.004, 0.003, 0.2
+    est = ZeroGModelEstimator(m, dt, sigma, thrust_sigma)
+    truth = (0.20, -0.04, 0.002)
+    for k in range(2500):
+        speed = k * 0.04 if k < 1000 else 40.0 - (k - 1000) * dt * 9.8
+        drag = 0.5 * 1.2 * 0.3 * speed * abs(speed)
+        thrust = 280.0 if k < 1000 else drag * (1 + truth[0]) / (1 + truth[1])
+        accel = (drag * (1 + truth[0]) - thrust * (1 + truth[1])) / m + truth[2] + sigma * rng.standard_normal()
+        est.update(accel, drag, thrust + thrust_sigma * rng.standard_normal())
+        if k == 999:
+            # the boost (thrust fixed, drag rising) separates the drag and thrust errors
+            assert est.drag_error == pytest.approx(truth[0], abs=0.03)
+            assert est.thrust_error == pytest.approx(truth[1], abs=0.03)
+    # the coast sees their ratio, which is what the feed-forward needs, and the bias near the apex
+    assert est.feedforward_n(100.0) == pytest.approx(100.0 * 1.2 / 0.96, rel=0.01)
+    assert abs(est.bias_mps2 - truth[2]) < 2.5 * est.sigma()[2]
+    assert est.sigma()[2] < 0.75 * 2e-3
+
+
+@pytest.mark.parametrize("name", CONTRIBUTORS)
+def test_each_budget_switch_removes_its_contributor(name, reference_vehicle):
+    base = SimConfig(wind_ned_mps=(1.0, 0.5, 0.0), gust_sigma_mps=0.3)
+    truth = dataclasses.replace(reference_vehicle, effects={"body_drag": {"drag_coefficient_factor": 1.2,
+                                                                          "lateral_drag_factor": 1.0}})
+    vehicle, tr, cfg = switched_off(name, reference_vehicle, truth, base)
+    model = build_model(tr)
+    chain = ServoChain(tr, model, 0.004)
+    sensors = SensorModel.for_vehicle(tr, (0.0, 0.0, 0.0), np.random.default_rng(0), cfg.sensor_noise)
+    x = initial_state(tr)
+    meas = sensors.measure(x, (0.0, 0.0, -9.8))
+    removed = {
+        "sensor_noise": meas.accel == (0.0, 0.0, -9.8) and meas.payload_accel == (0.0, 0.0, -9.8)
+        and meas.pos == tuple(x[:3]),
+        "pwm_quantization": not cfg.pwm_quantization,
+        "deadband": chain.width == 0.0 and vehicle.servo.deadband_us == 0.0,
+        "servo_lag": chain.inv_tau == pytest.approx(1.0 / cfg.dt_s) and vehicle.servo.time_constant_s == cfg.dt_s,
+        "drag_model_error": model.effects.drag_factor == 1.0
+        and tr.airframe.drag_coefficient == vehicle.airframe.drag_coefficient,
+        "wind": cfg.wind_ned_mps == (0.0, 0.0, 0.0) and cfg.gust_sigma_mps == 0.0,
+        "integration_step": cfg.dt_s == pytest.approx(base.dt_s / 4.0),
+    }
+    assert removed[name]
+    # and nothing else: every other switch still finds its contributor on
+    others = {k for k, v in removed.items() if v and k != name}
+    assert not others
+
+
+def test_without_quantization_the_commands_are_not_whole_microseconds(reference_vehicle):
+    gains = resolve_gains(reference_vehicle)
+    for quantize in (True, False):
+        log = simulate_mission(reference_vehicle, gains, SimConfig(max_time_s=2.0, pwm_quantization=quantize)).log
+        cmds = np.concatenate([log[f"servo_cmd_us_{i}"] for i in range(1, 5)])
+        whole = np.all(cmds == np.round(cmds))
+        assert whole == quantize
+
+
+def test_flight_computer_reads_the_payload_accelerometer_in_the_coast(reference_vehicle, imu_only):
+    from zgtool.flight.flight_computer import zero_g_sensor_sigma
+
+    assert zero_g_sensor_sigma(reference_vehicle) < zero_g_sensor_sigma(imu_only) / 10.0
+    fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
+    assert fc.model_estimator.r_accel == pytest.approx(zero_g_sensor_sigma(reference_vehicle) ** 2)
+
+
+def _score(log, cols):
+    return score_flight(log.t_s, np.column_stack([log[c] for c in cols]), threshold_g=1e-3, required_s=4.0,
+                        noise_floor_g=0.0, mode=log.mode)
+
+
+@pytest.mark.slow
+def test_reference_mission_holds_the_seeds_headline(reference_vehicle):
+    from zgtool import simulate
+
+    result = simulate(reference_vehicle, seed=0)
+    log = result.log
+    true, payload = _score(log, TRUE_ACC), _score(log, PAYLOAD_ACC)
+    assert result.outcome.exit_status == "completed"
+    assert result.geofence(reference_vehicle)["inside"]
+    assert true.longest_window_s >= 4.0
+    assert payload.longest_window_s >= 4.0
+    assert true.best_level_g_for_required_s <= 5e-4
+
+
+@pytest.mark.slow
+def test_imu_only_budget_names_sensor_noise(imu_only):
+    # Without the payload accelerometer the loop feeds the IMU's 400 ug/rtHz into thrust: the
+    # best 4 s level is above 1e-3 g and the budget names sensor noise as the largest term.
+    budget = run_budget(imu_only, resolve_gains(imu_only))
+    assert budget.largest == "sensor_noise"
+    assert 1e-3 < budget.best_level_g < 5e-3
+    noise = next(line for line in budget.lines if line.contributor == "sensor_noise")
+    assert noise.best_level_g < 1e-3
