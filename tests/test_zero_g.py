@@ -11,7 +11,7 @@ import pytest
 
 from zgtool.dynamics.model import build_model
 from zgtool.flight.estimator import ZeroGModelEstimator
-from zgtool.flight.flight_computer import FlightComputer
+from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, FlightComputer
 from zgtool.report.microgravity import score_flight
 from zgtool.sim.actuators import ServoChain
 from zgtool.sim.budget import CONTRIBUTORS, run_budget, switched_off
@@ -160,3 +160,30 @@ def test_imu_only_budget_names_sensor_noise(imu_only):
     assert 1e-3 < budget.best_level_g < 5e-3
     noise = next(line for line in budget.lines if line.contributor == "sensor_noise")
     assert noise.best_level_g < 1e-3
+
+
+def test_wind_estimator_inverts_the_lateral_drag():
+    from zgtool.flight.estimator import WindEstimator
+
+    m, cda, rho = 9.0, 0.12, 1.2
+    est = WindEstimator(m, cda, 0.004)
+    wind = (1.5, -0.8)
+    vel = (0.2, 0.1, -30.0)    # climbing at 30 m/s, level attitude (identity rotation)
+    air = (vel[0] - wind[0], vel[1] - wind[1])
+    accel = tuple(-0.5 * rho * cda * a * abs(a) / m for a in air)
+    for _ in range(500):
+        est.update(accel, (1, 0, 0, 0, 1, 0, 0, 0, 1), vel, rho)
+    assert est.wind_ne == pytest.approx(wind, abs=1e-9)
+
+
+def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
+    fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
+    fc.wind.samples, fc.wind.wind_ne = 1000, (0.4, 0.0)
+    assert fc._drift_velocity() == (0.0, 0.0)          # inside the calm-air deadband
+    fc.wind.wind_ne = (3.0, 4.0)
+    vn, ve = fc._drift_velocity()
+    plan, fence = reference_vehicle.mission, fc.geofence
+    coast_s = 2.0 * math.sqrt(2.0 * (plan.apex_m - plan.park_altitude_m) / 9.80665)
+    room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
+    assert math.hypot(vn, ve) * coast_s == pytest.approx(room_m, rel=1e-9)
+    assert ve / vn == pytest.approx(4.0 / 3.0)          # along the wind

@@ -86,3 +86,42 @@ class ZeroGModelEstimator:
 
     def sigma(self) -> tuple[float, float, float]:
         return tuple(math.sqrt(max(v, 0.0)) for v in np.diag(self.P))
+
+
+class WindEstimator:
+    """Horizontal wind from the lateral drag the accelerometer feels in the boost: thrust acts
+    along body z only, so the body-x and -y specific force is the lateral drag,
+    f = -rho (S C_d)_lat u_a |u_a| / (2 m), which inverts to the air-relative body velocity
+    u_a = -sign(f) sqrt(2 m |f| / (rho (S C_d)_lat)); with the body-z airspeed taken as the ground
+    speed (no vertical wind), rotated to NED, the wind is ground velocity less air velocity,
+    low-passed over FILTER_S. The specific force is first low-passed over the much shorter
+    FORCE_FILTER_S: long enough to tame the sensor's noise before the square root (an odd
+    function, so zero-mean noise stays zero-mean), short against the boost's attitude changes,
+    since a body-axis value that lags the rotation it is turned with turns 40 m/s of climb into
+    a false wind (1 mrad is 0.04 m/s)."""
+
+    FILTER_S = 0.5
+    FORCE_FILTER_S = 0.05
+
+    def __init__(self, mass_kg: float, lateral_cda_m2: float, dt: float):
+        self.mass, self.cda = mass_kg, lateral_cda_m2
+        self.alpha = 1.0 - math.exp(-dt / self.FILTER_S)
+        self.alpha_force = 1.0 - math.exp(-dt / self.FORCE_FILTER_S)
+        self.force_xy = (0.0, 0.0)
+        self.wind_ne = (0.0, 0.0)
+        self.samples = 0
+
+    def update(self, accel_xy, rotation, vel_ned, density: float) -> None:
+        if self.cda <= 0.0:
+            return
+        first = not self.samples
+        a = 1.0 if first else self.alpha_force
+        self.force_xy = tuple(f + a * (accel_xy[i] - f) for i, f in enumerate(self.force_xy))
+        r = rotation
+        w_body = r[2] * vel_ned[0] + r[5] * vel_ned[1] + r[8] * vel_ned[2]
+        ua, va = (-math.copysign(math.sqrt(2.0 * self.mass * abs(f) / (density * self.cda)), f)
+                  for f in self.force_xy)
+        wind = [vel_ned[i] - (r[3 * i] * ua + r[3 * i + 1] * va + r[3 * i + 2] * w_body) for i in range(2)]
+        a = 1.0 if first else self.alpha
+        self.wind_ne = tuple(w + a * (wind[i] - w) for i, w in enumerate(self.wind_ne))
+        self.samples += 1

@@ -11,7 +11,7 @@ from zgtool.constants import G0
 from zgtool.control.gains import GainSet
 from zgtool.control.mixer import mix
 from zgtool.dynamics.plant import air_density, curve_lookup
-from zgtool.dynamics.quaternion import to_euler
+from zgtool.dynamics.quaternion import rotation_matrix, to_euler
 from zgtool.safety.fault_detector import ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
@@ -19,7 +19,7 @@ from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionPlan
-from zgtool.flight.estimator import ZeroGModelEstimator
+from zgtool.flight.estimator import WindEstimator, ZeroGModelEstimator
 from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, SERVO_READBACK_SIGMA_US, VehicleModel
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -41,6 +41,13 @@ MANUAL_BEFORE_SWITCH_S = 1.0
 #: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
 #: its effect on the rotors) is a force its model does not have.
 ESTIMATOR_CLEAR_M = 2.0
+#: Wind estimate error in calm air, measured on the reference boost (payload accelerometer, RTK
+#: velocity): 0.15-0.25 m/s at the coast's entry, more while it settles; the coast's drift starts
+#: above this (FlightComputer._drift_velocity; at 0.3 m/s a false drift cost the calm reference
+#: mission 16 % of its level, at 0.5 m/s nothing, and the cone caps the drift near 0.4 m/s anyway).
+WIND_DEADBAND_MPS = 0.5
+#: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
+WIND_SETTLE_S = 0.5
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = ("ascent", "microgravity", "braking", "hold", "abort")
 
@@ -169,6 +176,7 @@ class FlightComputer:
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else vehicle.servo.time_constant_s,
                                             0.0 if model.fixed_pitch else vehicle.servo.deadband_us, dt,
                                             vehicle.servo.neutral_us)
+        self.wind = WindEstimator(self.mass, af.lateral_drag_area_m2, dt)
         self.model_estimator = ZeroGModelEstimator(self.mass, dt, zero_g_sensor_sigma(vehicle),
                                                    thrust_readback_sigma_n(model))
         self.accel_bias = GroundBiasEstimator()
@@ -185,12 +193,17 @@ class FlightComputer:
                 self.payload_bias.observe(m.payload_accel, m.q)
         m = self.accel_bias.corrected(m)
         if m.payload_accel is not None and self.payload_bias.n:
-            m = dataclasses.replace(m, payload_accel=self.payload_bias.remove(m.payload_accel))
+            # z only: on the ground the horizontal axes read the attitude estimate's error (1 mrad
+            # is 1e-3 g), which would show as a false wind (WindEstimator)
+            p = m.payload_accel
+            m = dataclasses.replace(m, payload_accel=(p[0], p[1], self.payload_bias.remove(p)[2]))
         rpy = to_euler(*m.q)
         alt, climb = -m.pos[2], -m.vel[2]
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
+        if self.mission.mode == "ascent" and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
+            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
         if self.mission.mode in ("ascent", "microgravity") and alt > ESTIMATOR_CLEAR_M:
             self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
                                         ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
@@ -240,11 +253,32 @@ class FlightComputer:
             accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
             return self.zero_g.step(accel_z, self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
+        vt = self._drift_velocity() if mode == "ascent" else (0.0, 0.0)
+        if vt != (0.0, 0.0):
+            # enter the coast drifting with the air mass, as fast as the nominal cone allows
+            an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m.vel[0] - vt[0], m.vel[1] - vt[1]))
         if mode in ("ascent", "braking"):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
+
+    def _drift_velocity(self) -> tuple[float, float]:
+        """Ground velocity (N, E) to enter the coast with: the wind estimate, capped so that the
+        coast's drift (about the fall from the apex to the park altitude and back up,
+        2 sqrt(2 (apex - park) / g0)) stays inside the nominal cone at the park altitude, less the
+        critical margin; and WIND_DEADBAND_MPS less, the wind estimate's error in calm air (a
+        drift on a false wind costs more than the calm coast's lateral drag)."""
+        plan, fence = self.vehicle.mission, self.geofence
+        coast_s = 2.0 * math.sqrt(2.0 * max(plan.apex_m - plan.park_altitude_m, 0.0) / G0)
+        room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
+        cap = max(room_m, 0.0) / max(coast_s, 1e-9)
+        wn, we = self.wind.wind_ne
+        speed = math.hypot(wn, we)
+        if self.wind.samples * self.dt < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
+            return 0.0, 0.0
+        scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
+        return wn * scale, we * scale
 
     def _coast_thrust_n(self, m: Measurements, density: float) -> float:
         """Feed-forward thrust of the 0-g coast: the modelled drag through the drag and thrust
