@@ -46,11 +46,11 @@ from zgtool.tuning import loops
 
 #: Accelerometer filter candidates (Hz): from a slow, noise-rejecting loop to one whose filter
 #: sits well past the score's 5 Hz band.
-FILTER_CANDIDATES_HZ = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0)
+FILTER_CANDIDATES_HZ = (2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0)
 #: Integral gains tried under the margin-limited largest one: ki_max / 2^j, j < this.
-KI_LADDER_STEPS = 6
+KI_LADDER_STEPS = 5
 #: Bumped whenever the choice below changes, so gains cached by vehicle content are re-tuned.
-DESIGN_REVISION = "zero-g-1"
+DESIGN_REVISION = "zero-g-2"
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ def tune_vertical(act: loops.Actuator, k: float, filter_hz: float, pm_deg: float
     if best_kp(plant, hi, pm_deg, gm_db, w)[0] >= 0.0:
         ki = hi
     else:
-        ki = 0.999 * brentq(lambda x: best_kp(plant, x, pm_deg, gm_db, w)[0], lo, hi, xtol=1e-3)
+        ki = 0.999 * brentq(lambda x: best_kp(plant, x, pm_deg, gm_db, w)[0], lo, hi, xtol=1e-3, rtol=1e-4)
     return Pid(kp=best_kp(plant, ki, pm_deg, gm_db, w)[1], ki=ki)
 
 
