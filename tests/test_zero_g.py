@@ -187,3 +187,20 @@ def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
     room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
     assert math.hypot(vn, ve) * coast_s == pytest.approx(room_m, rel=1e-9)
     assert ve / vn == pytest.approx(4.0 / 3.0)          # along the wind
+
+
+@pytest.mark.slow
+def test_simulate_budget_cli_writes_the_table_as_json(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+
+    out = CliRunner().invoke(app, ["simulate", "--budget", "--json", str(tmp_path / "b.json")])
+    assert out.exit_code == 0, out.output
+    d = json.loads((tmp_path / "b.json").read_text())
+    assert [c["contributor"] for c in d["contributors"]] == list(CONTRIBUTORS)
+    assert d["largest"] in CONTRIBUTORS and "largest contributor" in out.output
+    # the reference mission's residual is what simulate reports as its true best 4 s level
+    assert d["best_level_g"] <= 5e-4

@@ -87,7 +87,12 @@ class SpecificForceLoop:
     Collective thrust = drag feed-forward + m (kp e + ki int e), e the first-order low-passed
     accelerometer z reading (m/s^2, FRD, so positive e means the net force pushes down: more
     thrust). The integrator starts from zero at the phase entry; the feed-forward carries the
-    known drag, the loop the rest (rounding, deadband, model error).
+    drag as the flight computer's model estimator has learnt it (zgtool.flight.estimator), the
+    loop the rest (rounding, deadband, gusts). The reading is the payload accelerometer's when
+    the vehicle has one, less the estimator's bias; the gains and the filter are those whose
+    predicted coast g-level is lowest for that sensor's noise, the servo lag and the PWM
+    rounding (zgtool.tuning.zero_g): a quiet sensor buys a fast loop (30 Hz filter, ki 61 /s on
+    the reference vehicle), the IMU's 400 ug/rtHz a slower one (ki 15 /s).
     """
 
     def __init__(self, gains: Pid, filter_hz: float, dt: float, mass_kg: float, servo_tau_s: float):

@@ -6,7 +6,10 @@ zgtool.report.microgravity) over the coast (the microgravity phase less COAST_MA
 end, where the servos slew between full thrust and the coast command). Per contributor the
 budget gives the coast's rms level and the best level held for the required duration without
 it, and its share of the residual variance, 1 - rms_without^2 / rms_all^2: for independent
-contributors the shares add up to one; what they leave (or overshoot) is their interaction.
+contributors the shares add up to one; what they leave (or overshoot) is their interaction. A
+negative share means the mission is worse without the contributor: the gains stay the nominal
+flight's, tuned around it (the 0-g loop's PI and lead are designed for the 75 ms servo, and
+with a 4 ms one the same gains ring), so read it as "not a floor at these gains".
 
 Switches (each removes one thing and nothing else; gains stay the nominal flight's):
 - sensor_noise: IMU, payload accelerometer, navigation-estimate and servo read-back noise off;
