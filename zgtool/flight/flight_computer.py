@@ -11,7 +11,7 @@ from zgtool.constants import G0
 from zgtool.control.gains import GainSet
 from zgtool.control.mixer import mix
 from zgtool.dynamics.plant import air_density, curve_lookup
-from zgtool.dynamics.quaternion import to_euler
+from zgtool.dynamics.quaternion import rotation_matrix, to_euler
 from zgtool.safety.fault_detector import ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
@@ -19,6 +19,7 @@ from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionPlan
+from zgtool.flight.estimator import WindEstimator, ZeroGModelEstimator
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -37,6 +38,16 @@ CRITICAL_MARGIN_M = 1.0
 DRAG_UNCERTAINTY = 0.3
 #: Time on the ground in manual before the pilot flips the mission switch (s).
 MANUAL_BEFORE_SWITCH_S = 1.0
+#: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
+#: its effect on the rotors) is a force its model does not have.
+ESTIMATOR_CLEAR_M = 2.0
+#: Wind estimate error in calm air, measured on the reference boost (payload accelerometer, RTK
+#: velocity): 0.15-0.25 m/s at the coast's entry, more while it settles; the coast's drift starts
+#: above this (FlightComputer._drift_velocity; at 0.3 m/s a false drift cost the calm reference
+#: mission 16 % of its level, at 0.5 m/s nothing, and the cone caps the drift near 0.4 m/s anyway).
+WIND_DEADBAND_MPS = 0.5
+#: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
+WIND_SETTLE_S = 0.5
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = ("ascent", "microgravity", "braking", "hold", "abort")
 
@@ -49,6 +60,8 @@ class Measurements:
     pos: tuple[float, float, float]
     vel: tuple[float, float, float]
     servo_pos_us: tuple[float, float, float, float]
+    #: payload accelerometer (SPEC 3), body FRD specific force; None on a vehicle without one
+    payload_accel: tuple[float, float, float] | None = None
 
 
 def torque_limits(vehicle, model: VehicleModel, inverter: ThrustInverter) -> tuple[float, float, float]:
@@ -67,6 +80,8 @@ class GroundBiasEstimator:
     """Accelerometer bias from the wait on the ground before the ascent (as flight controllers
     calibrate at rest): at rest the specific force is R(q)^T [0, 0, -g0], so the mean of the
     reading less that is the bias; 5 s at 250 Hz averages the white noise down by sqrt(1250).
+    Only the countdown counts: in the manual second before it the skids are still settling
+    (the first 0.1 s bounce alone would leave 3e-4 g of false bias, a third of the 0-g budget).
     The estimate is then subtracted from every reading the flight computer uses."""
 
     def __init__(self):
@@ -84,11 +99,44 @@ class GroundBiasEstimator:
     def bias_mps2(self) -> tuple[float, float, float]:
         return tuple(v / self.n for v in self.sum) if self.n else (0.0, 0.0, 0.0)
 
+    def remove(self, accel) -> tuple[float, float, float]:
+        b = self.bias_mps2
+        return (accel[0] - b[0], accel[1] - b[1], accel[2] - b[2])
+
     def corrected(self, m: "Measurements") -> "Measurements":
         if not self.n:
             return m
-        b = self.bias_mps2
-        return dataclasses.replace(m, accel=(m.accel[0] - b[0], m.accel[1] - b[1], m.accel[2] - b[2]))
+        return dataclasses.replace(m, accel=self.remove(m.accel))
+
+
+def zero_g_accel_z(m: Measurements) -> float:
+    """Body-z specific force the 0-g loop and the boost's drag observer use: the payload
+    accelerometer when the vehicle has one (16x less noise than the IMU's, SPEC 3), else the IMU."""
+    return m.accel[2] if m.payload_accel is None else m.payload_accel[2]
+
+
+def zero_g_sensor_sigma(vehicle) -> float:
+    """Per-reading white-noise sigma of the sensor ``zero_g_accel_z`` reads (m/s^2)."""
+    pay = vehicle.payload_accelerometer
+    if pay is None:
+        return vehicle.imu.accel_noise_sigma_mps2
+    return pay.accel_noise_density_mps2_rthz * math.sqrt(min(pay.rate_hz, vehicle.imu.rate_hz) / 2.0)
+
+
+def measured_thrust_n(plant, servo_pos_us) -> float:
+    """Total static thrust (N, stand density) at the measured actuator positions."""
+    if plant.fixed_pitch:
+        return sum(plant.kt_n_per_radps2 * s * s for s in servo_pos_us)
+    return sum(curve_lookup(plant, s)[0] for s in servo_pos_us)
+
+
+def thrust_readback_sigma_n(model: VehicleModel) -> float:
+    """1-sigma of the total thrust the servo read-back noise puts into measured_thrust_n: four
+    independent rotors at the curve's steepest slope (a bound: the filter trusts it no more)."""
+    if model.fixed_pitch:
+        return 2.0 * SERVO_READBACK_SIGMA_US * 2.0 * model.plant.kt_n_per_radps2 * model.max_rotor_speed_radps
+    slope = max(abs(b - a) for a, b in zip(model.plant.thrust_table, model.plant.thrust_table[1:]))
+    return 2.0 * SERVO_READBACK_SIGMA_US * slope / model.plant.table_step_us
 
 
 @dataclass
@@ -101,8 +149,10 @@ class Decision:
 
 
 class FlightComputer:
-    def __init__(self, vehicle, model: VehicleModel, gains: GainSet, dt: float):
+    def __init__(self, vehicle, model: VehicleModel, gains: GainSet, dt: float, quantize_pwm: bool = True):
+        """``quantize_pwm`` False emits fractional microseconds (the noise budget's ideal PWM)."""
         self.vehicle, self.model, self.dt = vehicle, model, dt
+        self.quantize_pwm = quantize_pwm
         af = vehicle.airframe
         self.mass = af.mass_kg
         self.inverter = ThrustInverter(vehicle, model)
@@ -127,31 +177,44 @@ class FlightComputer:
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else tau, actuator.deadband_us, dt,
                                             vehicle.servo.neutral_us)
-        self.drag_error = DragObserver(model, vehicle, dt)
+        self.wind = WindEstimator(self.mass, af.lateral_drag_area_m2, dt)
+        self.model_estimator = ZeroGModelEstimator(self.mass, dt, zero_g_sensor_sigma(vehicle),
+                                                   thrust_readback_sigma_n(model))
         self.accel_bias = GroundBiasEstimator()
+        self.payload_bias = GroundBiasEstimator()
         self.yaw_sp = 0.0
         self.faults_detected: list[tuple[int, float]] = []
         self.geofence_events: list[tuple[float, str]] = []
         self.last_commands = [vehicle.servo.neutral_us] * 4
 
     def step(self, t: float, m: Measurements) -> Decision:
-        if self.mission.mode in ("manual", "countdown") and not self.mission.completed:
+        if self.mission.mode == "countdown":
             self.accel_bias.observe(m.accel, m.q)
+            if m.payload_accel is not None:
+                self.payload_bias.observe(m.payload_accel, m.q)
         m = self.accel_bias.corrected(m)
+        if m.payload_accel is not None and self.payload_bias.n:
+            # z only: on the ground the horizontal axes read the attitude estimate's error (1 mrad
+            # is 1e-3 g), which would show as a false wind (WindEstimator)
+            p = m.payload_accel
+            m = dataclasses.replace(m, payload_accel=(p[0], p[1], self.payload_bias.remove(p)[2]))
         rpy = to_euler(*m.q)
         alt, climb = -m.pos[2], -m.vel[2]
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == "ascent":
-            self.drag_error.step(m.accel[2], m.servo_pos_us, self._coast_drag_n(m, density), ratio)
+        if self.mission.mode == "ascent" and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
+            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+        if self.mission.mode in ("ascent", "microgravity") and alt > ESTIMATOR_CLEAR_M:
+            self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
+                                        ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
         gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == "ascent" else 0.0
         mode = self.mission.step(t, alt, climb, gain, density)
         if mode == "terminate":
             self.last_commands = [self.vehicle.servo.neutral_us] * 4
             return Decision(self.last_commands, mode, True, False, 0)
         if mode == "microgravity" and self.mission.entered_s == t:
-            self.zero_g.reset(m.accel[2])
+            self.zero_g.reset(zero_g_accel_z(m))
         collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio)
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
@@ -188,18 +251,40 @@ class FlightComputer:
         if mode in ("manual", "countdown") and not self.mission.completed:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
         if mode == "microgravity":
-            return self.zero_g.step(m.accel[2], self._coast_thrust_n(m, density)), (0.0, 0.0)
+            accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
+            return self.zero_g.step(accel_z, self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
+        vt = self._drift_velocity() if mode == "ascent" else (0.0, 0.0)
+        if vt != (0.0, 0.0):
+            # enter the coast drifting with the air mass, as fast as the nominal cone allows
+            an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m.vel[0] - vt[0], m.vel[1] - vt[1]))
         if mode in ("ascent", "braking"):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
 
+    def _drift_velocity(self) -> tuple[float, float]:
+        """Ground velocity (N, E) to enter the coast with: the wind estimate, capped so that the
+        coast's drift (about the fall from the apex to the park altitude and back up,
+        2 sqrt(2 (apex - park) / g0)) stays inside the nominal cone at the park altitude, less the
+        critical margin; and WIND_DEADBAND_MPS less, the wind estimate's error in calm air (a
+        drift on a false wind costs more than the calm coast's lateral drag)."""
+        plan, fence = self.vehicle.mission, self.geofence
+        coast_s = 2.0 * math.sqrt(2.0 * max(plan.apex_m - plan.park_altitude_m, 0.0) / G0)
+        room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
+        cap = max(room_m, 0.0) / max(coast_s, 1e-9)
+        wn, we = self.wind.wind_ne
+        speed = math.hypot(wn, we)
+        if self.wind.samples * self.dt < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
+            return 0.0, 0.0
+        scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
+        return wn * scale, we * scale
+
     def _coast_thrust_n(self, m: Measurements, density: float) -> float:
-        """Feed-forward thrust of the 0-g coast: the modelled drag, corrected by the drag error
-        the observer measured in the boost."""
-        return self._coast_drag_n(m, density) * (1.0 + self.drag_error.relative_error)
+        """Feed-forward thrust of the 0-g coast: the modelled drag through the drag and thrust
+        errors the model estimator has learnt in the boost and the coast (zgtool.flight.estimator)."""
+        return self.model_estimator.feedforward_n(self._coast_drag_n(m, density))
 
     def _coast_drag_n(self, m: Measurements, density: float) -> float:
         """Thrust (N, up +) that cancels the body-z drag at the estimated airspeed."""
@@ -234,7 +319,10 @@ class FlightComputer:
         positions, level = rotor_positions(self.vehicle, self.model, self.inverter, collective / 4.0, torque, ratio,
                                            mode)
         cmds = self.compensator.step(positions)
-        cmds = [self.inverter.quantize(c, i + 1) for i, c in enumerate(cmds)]
+        if self.quantize_pwm:
+            cmds = [self.inverter.quantize(c, i + 1) for i, c in enumerate(cmds)]
+        elif not self.model.fixed_pitch:
+            cmds = [min(self.inverter.cmd_hi, max(self.inverter.cmd_lo, c)) for c in cmds]
         self.last_commands = cmds
         return Decision(cmds, mode, False, mode == "braking", level)
 
@@ -256,36 +344,3 @@ def rotor_positions(vehicle, model: VehicleModel, inverter: ThrustInverter, per_
         u_lo = max(u_lo, 0.0)
     *thrusts, level = mix(torque[0] / (4.0 * af.arm_y_m), torque[1] / (4.0 * af.arm_x_m), yaw, per_rotor_n, u_lo, u_hi)
     return [inverter.position(u / ratio) for u in thrusts], level
-
-
-class DragObserver:
-    """Disturbance observer of the body-z drag model during the boost (a drag coefficient that
-    is off is the largest error the 0-g feed-forward meets): d = a_z,measured - (D_model -
-    sum T(servo positions)) / m compares the accelerometer with the force the model predicts from
-    the *measured* servo positions, so the servos' lag does not enter and the estimate sits
-    outside the thrust loop (disturbance-observer control: Ohishi, Nakao, Ohnishi & Miyachi, IEEE
-    Trans. Ind. Electron. 34(1), 1987; Chen et al., IEEE Trans. Ind. Electron. 63(2), 2016). It
-    is kept as a relative drag error, low-passed while the drag is large (good signal over the
-    servo read-back noise), so the coast's feed-forward scales with the speed squared; in the
-    coast itself it is frozen and the specific-force loop's integrator takes the rest."""
-
-    FILTER_HZ = 1.0
-    MIN_DRAG_N = 30.0
-
-    def __init__(self, model: VehicleModel, vehicle, dt: float):
-        self.plant = model.plant
-        self.mass = vehicle.airframe.mass_kg
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * self.FILTER_HZ * dt)
-        self.relative_error = 0.0
-
-    def step(self, accel_z: float, servo_pos_us, drag_z_n: float, ratio: float) -> None:
-        if abs(drag_z_n) < self.MIN_DRAG_N:
-            return
-        p = self.plant
-        if p.fixed_pitch:
-            thrust = sum(p.kt_n_per_radps2 * s * s for s in servo_pos_us)
-        else:
-            thrust = sum(curve_lookup(p, s)[0] for s in servo_pos_us)
-        predicted = (drag_z_n - thrust * ratio) / self.mass
-        observed = self.mass * (accel_z - predicted) / drag_z_n
-        self.relative_error += self.alpha * (observed - self.relative_error)
