@@ -76,13 +76,16 @@ def test_microgravity_floor_noise_free(mission_ideal):
     assert mission_ideal.score_true.longest_window_s > 6.0
 
 
-def test_reference_imu_noise_sets_the_floor(mission, vehicle, gains):
-    # The reference IMU (0.0039 m/s^2/rtHz) over the 5 Hz filter's noise bandwidth puts the
-    # measured level's floor above 1e-3 g: the report says the floor, and windows are short.
-    assert mission.score.noise_floor_g > vehicle.mission.microgravity_threshold_g
-    assert mission.score.longest_window_s < 2.0
+def test_reference_imu_noise_sets_the_floor(vehicle, gains):
+    # With the IMU alone (no payload accelerometer, SPEC 3), the reference IMU (0.0039
+    # m/s^2/rtHz) over the 5 Hz filter's noise bandwidth puts the measured level's floor above
+    # 1e-3 g: the report says the floor, and windows are short.
+    imu_only = dataclasses.replace(vehicle, payload_accelerometer=None)
+    res = fly(imu_only, gains, SimConfig(), seed=0)
+    assert res.score.to_dict()["noise_floor_g"] > vehicle.mission.microgravity_threshold_g
+    assert res.score.longest_window_s < 2.0
     # A 4x quieter accelerometer (0.001 m/s^2/rtHz, floor ~3.7e-4 g) gives the full coast.
-    quiet = dataclasses.replace(vehicle, imu=dataclasses.replace(vehicle.imu, accel_noise_density_mps2_rthz=0.001))
+    quiet = dataclasses.replace(imu_only, imu=dataclasses.replace(vehicle.imu, accel_noise_density_mps2_rthz=0.001))
     res = fly(quiet, gains, SimConfig(), seed=1)
     assert res.score.noise_floor_g < 0.5 * vehicle.mission.microgravity_threshold_g
     assert res.score.longest_window_s > 6.0

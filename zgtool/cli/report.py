@@ -103,7 +103,8 @@ def _print_flight(a) -> None:
             ("threshold", f"{s.threshold_g:.3g} g"),
             (f"best level held {s.required_s:g} s", claim_level(s.best_level_g_for_required_s, s.noise_floor_g)),
             ("total time under threshold", f"{s.total_under_threshold_s:.3f} s in {len(s.windows)} windows"),
-            ("noise floor", f"{s.noise_floor_g:.2g} g (log); {a.noise_floor_vehicle_g:.2g} g (vehicle IMU spec)"),
+            ("accelerometer scored", SENSOR_NAMES[a.accelerometer]),
+            ("noise floor", _floor_text(a)),
             ("low-pass", f"{s.lowpass_hz:g} Hz zero-phase" if s.lowpass_hz else "none"),
             ("sample gaps", _gap_text(s))]
     if s.longest_window is not None and s.longest_window_missing_s():
@@ -123,8 +124,25 @@ def _print_flight(a) -> None:
     for r in s.requirements:
         style = "yellow" if r["passed"] is None else ("green" if r["passed"] else "red")
         console.print(f"[{style}]{escape(r['verdict'])}[/{style}]")
+    console.print(requirement_line(a))
     for note in a.notes:
         console.print(f"[yellow]warning:[/yellow] {escape(note)}")
+
+
+SENSOR_NAMES = {"payload": "payload accelerometer (payload_acc_*)", "imu": "main accelerometer (acc_*)"}
+
+
+def _floor_text(a) -> str:
+    spec = "" if a.noise_floor_vehicle_g is None else \
+        f"; {a.noise_floor_vehicle_g:.2g} g (vehicle {'payload' if a.accelerometer == 'payload' else 'IMU'} spec)"
+    return f"{a.score.noise_floor_g:.2g} g (log){spec}"
+
+
+def requirement_line(a) -> str:
+    """The seed's requirement in one line (abstract: at least 4 s at 1e-3 g; SPEC 2)."""
+    s = a.score
+    return (f"{s.required_s:.1f} s required at {s.threshold_g:g} g: held {s.longest_window_s:.2f} s "
+            f"(measured, {SENSOR_NAMES[a.accelerometer].split(' (')[0]})")
 
 
 def _gap_text(s) -> str:

@@ -17,7 +17,7 @@ from zgtool.report.sanity import (ACC_NAME_UNITS, ACC_UNIT_TO_MPS2, TIME_NAME_UN
 from zgtool.report.spectra import BandSpectrum, band_rms
 from zgtool.report.transients import window_slice
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import ACC, FlightLog
+from zgtool.io.flightlog import ACC, PAYLOAD_ACC, FlightLog
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,9 +29,11 @@ class FlightAssessment:
     vehicle_source: str | None
     log_format: str
     notes: tuple[str, ...] = ()     # warnings on units and the sensor, printed after the result
+    accelerometer: str = "imu"      # which sensor was scored: "payload" (payload_acc_*) or "imu" (acc_*)
 
     def to_dict(self) -> dict:
         return {**self.score.to_dict(), "source": self.source, "log_format": self.log_format,
+                "accelerometer": self.accelerometer,
                 "warnings": list(self.notes),
                 "noise_floor_vehicle_g": self.noise_floor_vehicle_g, "vehicle": self.vehicle_source,
                 "one_third_octave": None if self.bands is None else self.bands.to_dict()}
@@ -122,20 +124,32 @@ def assess_log(log: FlightLog, vehicle=None, threshold_g: float | None = None,
         vehicle = load_vehicle(None)
     threshold_g = vehicle.mission.microgravity_threshold_g if threshold_g is None else threshold_g
     required_s = vehicle.mission.required_duration_s if required_s is None else required_s
-    validate_samples(log.t_s, log.stack(ACC))
+    channels, density = scored_accelerometer(log, vehicle)
+    validate_samples(log.t_s, log.stack(channels))
     # The sensor is judged on the whole log: a slice inside a coast holds no rest to check it by.
-    problem = accelerometer_problem(log.t_s, log.stack(ACC), ACC)
+    problem = accelerometer_problem(log.t_s, log.stack(channels), channels)
     log = _time_slice(log, start_s, end_s)
-    acc = log.stack(ACC)
+    acc = log.stack(channels)
     score = score_flight(log.t_s, acc, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                          required_s=required_s, noise_floor_g=noise_floor_g, mode=log.mode,
                          max_gap_s=max_gap_s, unverifiable=problem)
     notes = tuple(log.meta.get("unit_notes", ())) + ((f"accelerometer: {problem}",) if problem else ())
     return FlightAssessment(source=log.source, score=score, bands=_bands(score),
-                            noise_floor_vehicle_g=noise_floor_from_density(
-                                vehicle.imu.accel_noise_density_mps2_rthz, score.lowpass_hz, score.sample_rate_hz),
+                            noise_floor_vehicle_g=None if density is None else noise_floor_from_density(
+                                density, score.lowpass_hz, score.sample_rate_hz),
+                            accelerometer="payload" if channels == PAYLOAD_ACC else "imu",
                             vehicle_source=str(getattr(vehicle, "source", "reference")),
                             log_format=str(log.meta.get("format", "unknown")), notes=notes)
+
+
+def scored_accelerometer(log: FlightLog, vehicle) -> tuple[tuple[str, ...], float | None]:
+    """The channels the report scores and their sensor's noise density (m/s^2/rtHz): the payload
+    accelerometer when the log carries it (SPEC 4.1: it is the sensor an experiment flies with),
+    else the IMU's ``acc_*``. The density is None when the vehicle does not describe the sensor."""
+    if all(c in log for c in PAYLOAD_ACC) and np.isfinite(log.stack(PAYLOAD_ACC)).any():
+        payload = getattr(vehicle, "payload_accelerometer", None)
+        return PAYLOAD_ACC, None if payload is None else payload.accel_noise_density_mps2_rthz
+    return ACC, vehicle.imu.accel_noise_density_mps2_rthz
 
 
 def _time_slice(log: FlightLog, start_s: float | None, end_s: float | None) -> FlightLog:

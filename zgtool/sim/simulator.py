@@ -13,16 +13,13 @@ from zgtool.dynamics.integrators import INTEGRATORS
 from zgtool.dynamics.plant import N_STATE, STEPPERS, specific_force
 from zgtool.dynamics.quaternion import normalize
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.io.flightlog import ACC, GYRO, PAYLOAD_ACC, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
 from zgtool.sim.actuators import FaultSpec, ServoChain
 from zgtool.flight.flight_computer import FlightComputer
 from zgtool.dynamics.model import build_model
 from zgtool.sim.sensors import GustModel, SensorModel
 
 TRUE_ACC = ("true_acc_x_mps2", "true_acc_y_mps2", "true_acc_z_mps2")
-#: SPEC 4.1 optional payload accelerometer columns (the same tuple as zgtool.io.flightlog's
-#: PAYLOAD_ACC once that module names it).
-PAYLOAD_ACC = ("payload_acc_x_mps2", "payload_acc_y_mps2", "payload_acc_z_mps2")
 
 
 @dataclass(frozen=True)
