@@ -35,7 +35,7 @@ def register(app) -> None:
 def report_command(
     logs: Annotated[List[Path], typer.Argument(help="Flight log(s): SPEC 4.1 CSV, PX4 ULog (.ulg), or a foreign "
                                                "accelerometer table with --time-col/--acc-cols/--acc-unit.",
-                                               dir_okay=False, show_default=False)],
+                                               dir_okay=False, show_default=False, metavar="LOG")],
     compare: Annotated[bool, typer.Option("--compare", help="Put the logs side by side with their repeatability "
                                           "(median and spread); implied by several LOGs.")] = False,
     threshold_g: Annotated[Optional[float], typer.Option("--threshold-g", help="Level threshold in g "

@@ -84,7 +84,7 @@ def thrust_command(
                                               "the invertible range.")] = None,
         fit_out: Annotated[Optional[Path], typer.Option(
             "--fit-out", dir_okay=False, help="Write the fit file a vehicle TOML can name as "
-                                              "\\[thrust_curve] fit_json.")] = None,
+                                              "[thrust_curve] fit_json.")] = None,
         plot: Annotated[Optional[Path], typer.Option(
             "--plot", dir_okay=False, help="Figure (PNG): data, fit, residuals, inverse, linearity; default "
                                            "beside --json, else reports/sysid_thrust/STAND.png.")] = None,
