@@ -115,7 +115,7 @@ def test_tau_sensitivity_is_reported_and_plausible(result):
 def test_impossible_specifications_are_refused(reference_vehicle, result):
     with pytest.raises(ZgtoolError, match="above what the servo allows"):
         tune(reference_vehicle, TuneSpec(rate_crossover_hz=2.0 * result.servo_limit_hz))
-    with pytest.raises(ZgtoolError, match="phase-margin-deg 89"):
+    with pytest.raises(ZgtoolError, match="phase_margin_deg 89"):   # the library names its parameter
         tune(reference_vehicle, TuneSpec(phase_margin_deg=89.0))
     with pytest.raises(ZgtoolError, match="must be in"):
         TuneSpec(phase_margin_deg=95.0)
@@ -136,7 +136,7 @@ def test_cli_json_round_trip_and_refusal(tmp_path, result):
     assert (tmp_path / "fig" / "step_roll.png").stat().st_size > 10_000
     bad = runner.invoke(app, ["tune", "--no-plots", "--phase-margin-deg", "89"])
     assert bad.exit_code == 1
-    assert "89" in (bad.stderr if hasattr(bad, "stderr") else bad.output)
+    assert "--phase-margin-deg 89" in (bad.stderr if hasattr(bad, "stderr") else bad.output)  # the CLI its flag
 
 
 def test_nonlinear_roll_step_agrees_with_the_linear_prediction(reference_vehicle, result):
@@ -148,3 +148,22 @@ def test_nonlinear_roll_step_agrees_with_the_linear_prediction(reference_vehicle
     # within 20 % (the brief's bound; measured 1.3 %), overshoot within 5 percentage points
     assert c.rise_time_s == pytest.approx(c.linear_rise_time_s, rel=0.2)
     assert abs(c.overshoot_pct - c.linear_overshoot_pct) < 5.0
+
+
+def test_library_errors_name_parameters_and_the_cli_its_flags():
+    # A notebook user sees the parameter's name; the CLI shows its own flag for the same refusal.
+    from zgtool.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"^phase_margin_deg: must be in \(0, 90\) deg, got 120") as exc:
+        TuneSpec(phase_margin_deg=120)
+    assert "--" not in str(exc.value) and exc.value.params == {"phase_margin_deg": None}
+    for bad in ({"angle_ratio_max": 0.0}, {"gain_margin_db": float("inf")}, {"accel_filter_hz": float("nan")}):
+        with pytest.raises(ParameterError, match=f"^{next(iter(bad))}: "):
+            TuneSpec(**bad)
+    runner = CliRunner()
+    for args, flag in ((["--angle-ratio", "0"], "--angle-ratio: "), (["--phase-margin-deg", "120"],
+                                                                       "--phase-margin-deg: ")):
+        res = runner.invoke(app, ["tune", "--no-plots", *args])
+        assert res.exit_code == 1
+        err = res.stderr if hasattr(res, "stderr") else res.output
+        assert err.startswith(f"zgtool: error: {flag}"), err

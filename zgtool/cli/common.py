@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import functools
 import sys
+import typing
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
 
-from zgtool.errors import ZgtoolError
+from zgtool.errors import ParameterError, ZgtoolError
 
 console = Console()
 err_console = Console(stderr=True)
@@ -33,13 +34,35 @@ def fail(message: str) -> None:
     raise typer.Exit(1)
 
 
-def handle_errors(func):
-    """Decorator for command functions: refused input exits 1 with one line, no traceback."""
+def option_flags(func) -> dict[str, str]:
+    """Parameter name -> its long flag, for each typer option of a command function."""
+    flags = {}
+    for name, hint in typing.get_type_hints(func, include_extras=True).items():
+        for info in getattr(hint, "__metadata__", ()):
+            decls = [d for d in (getattr(info, "default", None), *(getattr(info, "param_decls", None) or ()))
+                     if isinstance(d, str) and d.startswith("--")]
+            if decls:
+                flags[name] = decls[0]
+    return flags
+
+
+def handle_errors(func=None, *, flags: dict[str, str] | None = None):
+    """Decorator for command functions: refused input exits 1 with one line, no traceback.
+
+    A library ParameterError names parameters; they are shown as the command's flags: the
+    option whose parameter has the same name, or ``flags`` (library name -> flag) where the
+    names differ. Use as ``@handle_errors`` or ``@handle_errors(flags={...})``.
+    """
+    if func is None:
+        return functools.partial(handle_errors, flags=flags)
+    known = {**option_flags(func), **(flags or {})}
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
+        except ParameterError as exc:
+            fail(exc.render(lambda name: known.get(name, name)))
         except ZgtoolError as exc:
             fail(str(exc))
         except FileNotFoundError as exc:

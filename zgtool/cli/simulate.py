@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import datetime as _dt
+import time
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
@@ -21,7 +22,7 @@ def _default_out() -> Path:
     return Path("reports") / ("sim-" + _dt.datetime.now().strftime("%Y%m%d-%H%M%S"))
 
 
-@handle_errors
+@handle_errors(flags={"n": "--monte-carlo", "confirm_long": "--yes"})
 def simulate_command(
         vehicle: VehicleOpt = None,
         json: JsonOpt = None,
@@ -45,6 +46,8 @@ def simulate_command(
                                                     help="With --monte-carlo: one random fault per run.")] = False,
         replay: Annotated[Optional[Path], typer.Option("--replay", dir_okay=False,
                                                        help="Replay a recorded flight (CSV or ULog).")] = None,
+        yes: Annotated[bool, typer.Option("--yes", help="Run a --monte-carlo estimated to take over an "
+                                                        "hour (refused without it, with the estimate).")] = False,
 ) -> None:
     """Fly the microgravity mission in the 6-DOF simulator and write the run folder: flight CSV
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
@@ -64,58 +67,108 @@ def simulate_command(
     gain_set = resolve_gains(veh, gains)
     out = out or _default_out()
     if monte_carlo:
-        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json)
+        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes)
     _single(veh, gain_set, config, seed, out, json)
 
 
-def _progress(total_s: float, label: str):
+def _progress(label: str) -> Progress:
     return Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f}"),
-                    TimeElapsedColumn(), console=console, transient=True)
+                    TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(), console=console, transient=True)
+
+
+class _RunProgress:
+    """Progress: a rich bar with the time left on a terminal; otherwise, with ``plain``, one line
+    per tenth (``monte carlo: 10/100 runs (10 %), 31 s elapsed, ~279 s left``), else nothing."""
+
+    def __init__(self, total: float, label: str, plain: bool = True):
+        self.total, self.label = total, label
+        self.bar = _progress(label) if console.is_terminal else None
+        self.started = time.monotonic()
+        self.next_tenth = 1 if plain else 11
+
+    def __enter__(self):
+        if self.bar is not None:
+            self.bar.__enter__()
+            self.task = self.bar.add_task(self.label, total=self.total)
+        return self
+
+    def __exit__(self, *exc):
+        return self.bar.__exit__(*exc) if self.bar is not None else None
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done)
+            return
+        while done * 10 >= self.next_tenth * total and self.next_tenth <= 10:
+            self.next_tenth += 1
+            elapsed = time.monotonic() - self.started
+            left = elapsed * (total - done) / done
+            print(f"{self.label}: {done}/{total} runs ({100 * done // total} %), {elapsed:.0f} s elapsed, "
+                  f"~{left:.0f} s left", flush=True)
 
 
 def _single(veh, gain_set, config, seed, out, json) -> None:
     from zgtool.sim.run import fly, write_run
 
-    with _progress(config.max_time_s, "simulating (s)") as bar:
-        task = bar.add_task("sim", total=config.max_time_s)
-        result = fly(veh, gain_set, config, seed, progress=lambda t: bar.update(task, completed=t))
+    with _RunProgress(config.max_time_s, "simulating (s)", plain=False) as bar:
+        result = fly(veh, gain_set, config, seed, progress=lambda t: bar.update(t, config.max_time_s))
     paths = write_run(result, veh, out, json)
-    d = result.to_dict(veh)
-    table = Table(title=f"zgtool simulate: {veh.source}")
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    s, st = d["microgravity"], d["microgravity_true"]
-    thr = s["threshold_g"]
-    table.add_row("exit status", d["exit_status"])
-    table.add_row(f"longest window < {thr:g} g, measured accel (s)", f"{s['longest_window_s']:.3f}")
-    table.add_row(f"longest window < {thr:g} g, true specific force (s)", f"{st['longest_window_s']:.3f}")
-    for label, score in (("measured", s), ("true", st)):
-        curve = dict(zip(score["duration_vs_threshold"]["threshold_g"], score["duration_vs_threshold"]["longest_window_s"]))
-        if 0.01 in curve:
-            table.add_row(f"longest window < 0.01 g, {label} (s)", f"{curve[0.01]:.3f}")
-    table.add_row(f"best level held {s['required_s']:g} s, measured / true (g)",
-                  f"{s['best_level_claim']} / {st['best_level_claim']}")
-    table.add_row("sensor noise floor (g)", f"{s['noise_floor_g']:.2e}")
-    table.add_row("inside geofence", "yes" if d["geofence"]["inside"] else "NO")
-    table.add_row("max radius / altitude (m)", f"{d['geofence']['max_radius_m']:.2f} / "
-                                               f"{d['geofence']['max_altitude_m']:.2f}")
-    for f in d["faults"]:
-        det = "not detected" if f["detected_s"] is None else f"detected {f['detected_s']:.3f} s"
-        table.add_row(f"fault rotor {f['rotor']} {f['kind']}", det)
-    console.print(table)
-    for req in s.get("requirements", []):
+    console.print(_mission_table(result, veh))
+    console.print(f"  outcome: {result.mission_outcome.describe()}", highlight=False)
+    for req in result.score.requirements:
         console.print(f"  {req.get('verdict', req)}")
     console.print(f"wrote {paths['csv'].parent}/ (flight.csv, flight.ulg, summary.json, mission.png, report.html)")
 
 
-def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json) -> None:
+def _mission_table(result, veh) -> Table:
+    table = Table(title=f"zgtool simulate: {veh.source}")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    s, st = result.score, result.score_true
+    thr = s.threshold_g
+    for label, value in _outcome_rows(result.mission_outcome):
+        table.add_row(label, value)
+    table.add_row(f"longest window < {thr:g} g, measured accel (s)", f"{s.longest_window_s:.3f}")
+    table.add_row(f"longest window < {thr:g} g, true specific force (s)", f"{st.longest_window_s:.3f}")
+    for label, score in (("measured", s), ("true", st)):
+        curve = dict(zip(score.curve_thresholds_g, score.curve_longest_s))
+        if 0.01 in curve:
+            table.add_row(f"longest window < 0.01 g, {label} (s)", f"{curve[0.01]:.3f}")
+    table.add_row(f"best level held {s.required_s:g} s, measured / true (g)",
+                  f"{s.best_level_claim} / {st.best_level_claim}")
+    table.add_row("sensor noise floor (g)", f"{s.noise_floor_g:.2e}")
+    geo = result.geofence(veh)
+    table.add_row("inside geofence", "yes" if geo["inside"] else "NO")
+    table.add_row("max radius / altitude (m)", f"{geo['max_radius_m']:.2f} / {geo['max_altitude_m']:.2f}")
+    for f in result.outcome.faults:
+        det = "not detected" if f.detected_s is None else f"detected {f.detected_s:.3f} s"
+        table.add_row(f"fault rotor {f.rotor} {f.kind or 'false alarm'}", det)
+    return table
+
+
+def _outcome_rows(o) -> list[tuple[str, str]]:
+    """How the flight ended, as table rows (the sentence is printed under the table)."""
+    e, g = o.ended, o.ground_impact
+    rows = [("exit status", o.status)]
+    where = f"{e.t_s:.2f} s, {e.altitude_m:.1f} m up"
+    rows.append({"terminated": ("motors cut at", where), "timeout": ("time limit at", where)}.get(
+        o.status, ("handed back to the pilot at", where)))
+    if g is not None:
+        rows.append(("fell from apex after the cut (m)", f"{o.fall_height_m:.1f}"))
+        rows.append(("hit the ground at", f"{g.t_s:.2f} s, {g.speed_mps:.1f} m/s"))
+    p = g if g is not None else e
+    rows.append(("landed at north / east (m)" if g is not None else "ended at north / east (m)",
+                 f"{p.north_m:.1f} / {p.east_m:.1f}"))
+    return rows
+
+
+def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long) -> None:
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
     disp = load_dispersions(dispersions)
-    with _progress(n, "missions") as bar:
-        task = bar.add_task("mc", total=n)
-        df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults,
-                             progress=lambda k: bar.update(task, completed=k))
+    with _RunProgress(n, "monte carlo") as bar:
+        df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults, progress=bar.update,
+                             confirm_long=confirm_long)
     summary = summarize(df, veh.mission.required_duration_s)
     write_monte_carlo(df, summary, veh, out)
     write_json_opt(json, summary)

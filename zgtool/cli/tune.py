@@ -38,7 +38,7 @@ def _tables(result) -> tuple[Table, Table]:
     return gains, perf
 
 
-@handle_errors
+@handle_errors(flags={"angle_ratio_max": "--angle-ratio"})
 def tune_command(
         vehicle: VehicleOpt = None,
         json: JsonOpt = None,

@@ -18,7 +18,7 @@ from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
-from zgtool.flight.mission import MissionLogic, MissionPlan
+from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
 from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, SERVO_READBACK_SIGMA_US, VehicleModel
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -38,7 +38,12 @@ DRAG_UNCERTAINTY = 0.3
 #: Time on the ground in manual before the pilot flips the mission switch (s).
 MANUAL_BEFORE_SWITCH_S = 1.0
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
-FLYING = ("ascent", "microgravity", "braking", "hold", "abort")
+FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
+                    MissionMode.ABORT})
+#: Modes on the ground before the mission switch (accelerometer bias calibrated, idle thrust).
+ON_GROUND = (MissionMode.MANUAL, MissionMode.COUNTDOWN)
+#: Modes in which a nominal-volume breach aborts the mission.
+ABORT_ON_NOMINAL_BREACH = (MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING)
 
 
 @dataclass
@@ -94,7 +99,7 @@ class GroundBiasEstimator:
 @dataclass
 class Decision:
     commands: list[float]
-    mode: str
+    mode: MissionMode
     cut: bool
     air_brake: bool
     mixer_level: int
@@ -134,7 +139,7 @@ class FlightComputer:
         self.last_commands = [vehicle.servo.neutral_us] * 4
 
     def step(self, t: float, m: Measurements) -> Decision:
-        if self.mission.mode in ("manual", "countdown") and not self.mission.completed:
+        if self.mission.mode in ON_GROUND and not self.mission.completed:
             self.accel_bias.observe(m.accel, m.q)
         m = self.accel_bias.corrected(m)
         rpy = to_euler(*m.q)
@@ -142,21 +147,21 @@ class FlightComputer:
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == "ascent":
+        if self.mission.mode == MissionMode.ASCENT:
             self.drag_error.step(m.accel[2], m.servo_pos_us, self._coast_drag_n(m, density), ratio)
-        gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == "ascent" else 0.0
+        gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == MissionMode.ASCENT else 0.0
         mode = self.mission.step(t, alt, climb, gain, density)
-        if mode == "terminate":
+        if mode == MissionMode.TERMINATE:
             self.last_commands = [self.vehicle.servo.neutral_us] * 4
             return Decision(self.last_commands, mode, True, False, 0)
-        if mode == "microgravity" and self.mission.entered_s == t:
+        if mode == MissionMode.MICROGRAVITY and self.mission.entered_s == t:
             self.zero_g.reset(m.accel[2])
         collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio)
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
 
     def _monitor(self, t: float, m: Measurements, alt: float, density: float) -> None:
-        if self.mission.mode == "terminate":
+        if self.mission.mode == MissionMode.TERMINATE:
             return
         if self.detector is not None:
             # last_commands drove the servos over the period that ends at this sample
@@ -175,7 +180,7 @@ class FlightComputer:
         if not status.inside_critical:
             self.geofence_events.append((t, "critical volume breached: motors cut"))
             self.mission.terminate(t, "critical volume breached")
-        elif not status.inside_nominal and self.mission.mode in ("ascent", "microgravity", "braking"):
+        elif not status.inside_nominal and self.mission.mode in ABORT_ON_NOMINAL_BREACH:
             self.geofence_events.append((t, "nominal volume breached: abort"))
             self.mission.abort(t, "nominal volume breached")
 
@@ -184,12 +189,12 @@ class FlightComputer:
         weight = self.mass * G0
         t_full = 4.0 * self.model.thrust_max_n * ratio
         up_f = max(-m.accel[2], 0.0)
-        if mode in ("manual", "countdown") and not self.mission.completed:
+        if mode in ON_GROUND and not self.mission.completed:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
-        if mode == "microgravity":
+        if mode == MissionMode.MICROGRAVITY:
             return self.zero_g.step(m.accel[2], self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
-        if mode in ("ascent", "braking"):
+        if mode in (MissionMode.ASCENT, MissionMode.BRAKING):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
@@ -235,20 +240,20 @@ class FlightComputer:
         cmds = self.compensator.step(positions)
         cmds = [self.inverter.quantize(c, i + 1) for i, c in enumerate(cmds)]
         self.last_commands = cmds
-        return Decision(cmds, mode, False, mode == "braking", level)
+        return Decision(cmds, mode, False, mode == MissionMode.BRAKING, level)
 
 
 def rotor_positions(vehicle, model: VehicleModel, inverter: ThrustInverter, per_rotor_n: float, torque, ratio: float,
-                    mode: str) -> tuple[list[float], int]:
+                    mode: MissionMode) -> tuple[list[float], int]:
     """Torque (N m) and collective per rotor (N) -> actuator positions through the mixer and the
     static inversion, as the flight computer does in ``mode`` (before lag compensation and
     rounding); also the mixer's priority level. `zgtool tune` linearizes this same function."""
     af = vehicle.airframe
     plant = model.plant
     kq = inverter.yaw_effectiveness(per_rotor_n / ratio, plant.kq_nm_per_radps2 / max(plant.kt_n_per_radps2, 1e-12))
-    yaw = torque[2] / (4.0 * kq) if abs(kq) > MIN_YAW_EFFECTIVENESS_M and mode != "microgravity" else 0.0
+    yaw = torque[2] / (4.0 * kq) if abs(kq) > MIN_YAW_EFFECTIVENESS_M and mode != MissionMode.MICROGRAVITY else 0.0
     u_lo, u_hi = model.thrust_min_n * ratio, model.thrust_max_n * ratio
-    if mode != "microgravity" and per_rotor_n > 0.0:
+    if mode != MissionMode.MICROGRAVITY and per_rotor_n > 0.0:
         # Reaction torque is even in pitch: a rotor pushed through zero thrust reverses its
         # yaw effect (and the linearized yaw loop's sign). Outside the 0-g coast keep every
         # rotor on the positive branch.

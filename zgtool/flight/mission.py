@@ -14,8 +14,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 from zgtool.constants import G0
+
+
+class MissionMode(StrEnum):
+    """The mission phases. Members equal their strings, which are what logs (the CSV ``mode``
+    column, zgtool's ULog topic) and JSON carry."""
+
+    MANUAL = "manual"
+    COUNTDOWN = "countdown"
+    ASCENT = "ascent"
+    MICROGRAVITY = "microgravity"
+    BRAKING = "braking"
+    HOLD = "hold"
+    ABORT = "abort"
+    TERMINATE = "terminate"
+
+
+#: Modes the mission can be aborted from (re-centre and hold); the ground modes and the cut cannot.
+ABORTABLE = frozenset({MissionMode.COUNTDOWN, MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING,
+                       MissionMode.HOLD})
 
 #: Fraction of the full collective counted on for braking (the rest is attitude headroom).
 BRAKE_THRUST_FRACTION = 0.85
@@ -59,42 +79,42 @@ def stopping_distance(descent_mps: float, decel_mps2: float, drag_k_per_m: float
 class MissionLogic:
     def __init__(self, plan: MissionPlan):
         self.plan = plan
-        self.mode = "manual"
+        self.mode = MissionMode.MANUAL
         self.entered_s = 0.0
         self.settled_since: float | None = None
         self.completed = False
-        self.events: list[tuple[float, str]] = [(0.0, "manual")]
+        self.events: list[tuple[float, str]] = [(0.0, MissionMode.MANUAL)]
 
-    def _enter(self, t: float, mode: str) -> None:
+    def _enter(self, t: float, mode: MissionMode) -> None:
         self.mode = mode
         self.entered_s = t
         self.settled_since = None
         self.events.append((t, mode))
 
     def abort(self, t: float, reason: str) -> None:
-        if self.mode in ("countdown", "ascent", "microgravity", "braking", "hold"):
-            self._enter(t, "abort")
+        if self.mode in ABORTABLE:
+            self._enter(t, MissionMode.ABORT)
             self.events[-1] = (t, f"abort: {reason}")
 
     def terminate(self, t: float, reason: str) -> None:
-        if self.mode != "terminate":
-            self._enter(t, "terminate")
+        if self.mode != MissionMode.TERMINATE:
+            self._enter(t, MissionMode.TERMINATE)
             self.events[-1] = (t, f"terminate: {reason}")
 
-    def step(self, t: float, alt: float, climb: float, coast_gain: float, density: float) -> str:
+    def step(self, t: float, alt: float, climb: float, coast_gain: float, density: float) -> MissionMode:
         p = self.plan
         m = self.mode
-        if m == "manual" and not self.completed and t - self.entered_s >= p.manual_s:
-            self._enter(t, "countdown")
-        elif m == "countdown" and t - self.entered_s >= p.countdown_s:
-            self._enter(t, "ascent")
-        elif m == "ascent" and apex_prediction(alt, climb, coast_gain) >= p.apex_m:
-            self._enter(t, "microgravity")
-        elif m == "microgravity" and climb < 0.0 and self._must_brake(alt, climb, density):
-            self._enter(t, "braking")
-        elif m == "braking" and climb >= -0.3:
-            self._enter(t, "hold")
-        elif m in ("hold", "abort"):
+        if m == MissionMode.MANUAL and not self.completed and t - self.entered_s >= p.manual_s:
+            self._enter(t, MissionMode.COUNTDOWN)
+        elif m == MissionMode.COUNTDOWN and t - self.entered_s >= p.countdown_s:
+            self._enter(t, MissionMode.ASCENT)
+        elif m == MissionMode.ASCENT and apex_prediction(alt, climb, coast_gain) >= p.apex_m:
+            self._enter(t, MissionMode.MICROGRAVITY)
+        elif m == MissionMode.MICROGRAVITY and climb < 0.0 and self._must_brake(alt, climb, density):
+            self._enter(t, MissionMode.BRAKING)
+        elif m == MissionMode.BRAKING and climb >= -0.3:
+            self._enter(t, MissionMode.HOLD)
+        elif m in (MissionMode.HOLD, MissionMode.ABORT):
             self._settle(t, alt, climb)
         return self.mode
 
@@ -115,4 +135,4 @@ class MissionLogic:
             self.settled_since = t
         elif t - self.settled_since >= SETTLE_TIME_S:
             self.completed = True
-            self._enter(t, "manual")
+            self._enter(t, MissionMode.MANUAL)

@@ -4,37 +4,56 @@ faults). The flight computer's side of the wire is ``zgtool.flight.inversion``."
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 
-from zgtool.errors import ZgtoolError
+from zgtool.errors import ParameterError, require_in_range
 from zgtool.dynamics.model import FIXED_PITCH_MOTOR_TAU_S, VehicleModel
 
-FAULT_KINDS = ("stuck", "runaway", "slow", "loss")
+
+class FaultKind(StrEnum):
+    """What an injected servo fault does from its time on (members equal their strings)."""
+
+    STUCK = "stuck"         #: the servo stops where it is
+    RUNAWAY = "runaway"     #: the servo drives to the end of its travel
+    SLOW = "slow"           #: the servo's lag is 5 times slower
+    LOSS = "loss"           #: the rotor gives half its thrust
+
+
+FAULT_KINDS = tuple(FaultKind)
+#: Latest fault time accepted (s): a day, far past any mission's ``max_time_s``.
+FAULT_TIME_MAX_S = 86400.0
 
 
 @dataclass(frozen=True)
 class FaultSpec:
     rotor: int      # 1..4, PX4 quad-X numbering
-    kind: str
+    kind: FaultKind
     t_s: float
 
     def __post_init__(self):
         if self.rotor not in (1, 2, 3, 4):
-            raise ZgtoolError(f"fault rotor: must be 1..4, got {self.rotor}")
+            raise ParameterError("rotor", f"must be 1..4, got {self.rotor}")
         if self.kind not in FAULT_KINDS:
-            raise ZgtoolError(f"fault kind '{self.kind}': must be one of {', '.join(FAULT_KINDS)}")
-        if not self.t_s >= 0:
-            raise ZgtoolError(f"fault time: must be >= 0 s, got {self.t_s}")
+            raise ParameterError({"kind": str(self.kind)}, f"must be one of {', '.join(FAULT_KINDS)}")
+        object.__setattr__(self, "kind", FaultKind(self.kind))
+        require_in_range("t_s", self.t_s, 0.0, FAULT_TIME_MAX_S, "s")
+
+    def __str__(self) -> str:
+        """``ROTOR:KIND@T_S``, what parse_fault reads."""
+        return f"{self.rotor}:{self.kind}@{self.t_s:g}"
 
 
 def parse_fault(text: str) -> FaultSpec:
-    """``ROTOR:KIND@T_S``, e.g. ``2:stuck@12.5``."""
+    """``ROTOR:KIND@T_S``, e.g. ``2:stuck@12.5``. Refusals name the parameter ``fault``."""
     try:
         rotor, rest = text.split(":", 1)
         kind, t = rest.split("@", 1)
         return FaultSpec(int(rotor), kind.strip(), float(t))
     except ValueError:
-        raise ZgtoolError(f"--fault '{text}': expected ROTOR:KIND@T_S, e.g. 2:stuck@12.5") from None
+        raise ParameterError({"fault": text}, "expected ROTOR:KIND@T_S, e.g. 2:stuck@12.5") from None
+    except ParameterError as exc:
+        raise ParameterError({"fault": text}, exc.render()) from None
 
 
 class ServoChain:

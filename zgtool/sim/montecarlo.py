@@ -6,8 +6,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import threading
+import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -15,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from zgtool.errors import ZgtoolError
+from zgtool.errors import ParameterError, ZgtoolError, require_in_range
 from zgtool.sim.actuators import FAULT_KINDS, FaultSpec
-from zgtool.sim.simulator import SimConfig
+from zgtool.sim.simulator import SEED_MAX, SimConfig
 
 _DISPERSION_KEYS = ("mass_rel_sigma", "drag_coefficient_rel_sigma", "servo_time_constant_rel_sigma",
                     "gust_sigma_mps", "gust_correlation_s", "mean_wind_max_mps")
@@ -111,37 +113,100 @@ def _one_run(args) -> dict:
         "longest_window_true_1e-2g_s": _at(result.score_true, 1e-2),
         "inside_geofence": geo["inside"], "max_radius_m": geo["max_radius_m"],
         "max_altitude_m": geo["max_altitude_m"], "exit_status": result.outcome.exit_status,
-        "fault": ";".join(f"{f['rotor']}:{f['kind']}@{f['injected_s']}" for f in faults if f["injected_s"] is not None),
-        "detected_s": next((f["detected_s"] for f in faults if f["injected_s"] is not None), None),
-        "false_alarms": sum(1 for f in faults if f["kind"] == "false_alarm"),
+        "fault": ";".join(f"{f.rotor}:{f.kind}@{f.injected_s}" for f in faults if not f.false_alarm),
+        "detected_s": next((f.detected_s for f in faults if not f.false_alarm), None),
+        "false_alarms": sum(1 for f in faults if f.false_alarm),
     }
 
 
+#: Wall time per simulated second of one mission on one core at the default 0.004 s step
+#: (measured: the 29 s reference mission flies in 1.35 s on the 2-core development machine,
+#: 0.047 s/s), used for the up-front estimate; the progress display measures the real rate.
+WALL_S_PER_SIM_S = 0.05
+#: A Monte Carlo estimated to run longer than this (s) needs confirmation.
+CONFIRM_ABOVE_S = 3600.0
+#: Most runs one Monte Carlo may ask for, confirmed or not.
+RUNS_MAX = 1_000_000
+#: How often (s) a worker checks that the process that started it is still alive.
+PARENT_CHECK_S = 0.5
+
+
+def estimate_wall_s(n: int, base: SimConfig, workers: int) -> float:
+    """Up-front estimate (s) of a Monte Carlo's wall time: every run to ``max_time_s``."""
+    per_run = WALL_S_PER_SIM_S * base.max_time_s * (SimConfig.dt_s / base.dt_s)
+    return n * per_run / max(1, min(workers, n))
+
+
+def check_runs(n: int, seed: int, base: SimConfig, workers: int, confirm_long: bool) -> None:
+    """Refuse a run count outside 1..RUNS_MAX, a bad seed, and (unless confirmed) a Monte Carlo
+    whose estimate is over CONFIRM_ABOVE_S, with the estimate in the message."""
+    require_in_range("n", n, 1, RUNS_MAX, "runs")
+    require_in_range("seed", seed, 0, SEED_MAX)
+    wall = estimate_wall_s(n, base, workers)
+    if wall > CONFIRM_ABOVE_S and not confirm_long:
+        raise ParameterError({"n": n}, f"would run for up to {wall / 3600.0:.1f} h ({n} missions of up to "
+                             f"{base.max_time_s:g} s simulated on {min(workers, n)} worker(s), "
+                             f"~{WALL_S_PER_SIM_S * base.max_time_s * SimConfig.dt_s / base.dt_s:.1f} s each), "
+                             f"more than the {CONFIRM_ABOVE_S / 3600.0:g} h run without confirmation",
+                             confirm="confirm_long")
+
+
+def _job(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, index: int, random_faults: bool):
+    """Run ``index``'s arguments; its stream is the index-th child of SeedSequence(seed)."""
+    child = np.random.SeedSequence(seed, spawn_key=(index,))
+    build, truth, cfg = draw_run(vehicle, disp, base, np.random.default_rng(child.spawn(1)[0]), random_faults)
+    return build, truth, gains, cfg, int(child.generate_state(1)[0]), index
+
+
 def run_monte_carlo(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Dispersions,
-                    random_faults: bool = False, workers: int | None = None, progress=None) -> pd.DataFrame:
-    """N dispersed missions; run i uses the i-th child of SeedSequence(seed) for everything."""
-    if n < 1:
-        raise ZgtoolError(f"--monte-carlo: needs N >= 1, got {n}")
-    children = np.random.SeedSequence(seed).spawn(n)
-    jobs = []
-    for i, child in enumerate(children):
-        draw_rng = np.random.default_rng(child.spawn(1)[0])
-        build, truth, cfg = draw_run(vehicle, disp, base, draw_rng, random_faults)
-        jobs.append((build, truth, gains, cfg, int(child.generate_state(1)[0]), i))
+                    random_faults: bool = False, workers: int | None = None, progress=None,
+                    confirm_long: bool = False) -> pd.DataFrame:
+    """N dispersed missions; run i uses the i-th child of SeedSequence(seed) for everything, so
+    the table does not depend on ``workers`` (default: all cores). ``progress(done, n)`` is
+    called after every run. Worker processes exit when this process dies."""
     workers = workers or os.cpu_count() or 1
+    check_runs(n, seed, base, workers, confirm_long)
+    jobs = (_job(vehicle, gains, base, disp, seed, i, random_faults) for i in range(n))
     rows = []
-    if workers == 1:
+    for row in (_serial(jobs) if min(workers, n) == 1 else _parallel(jobs, min(workers, n))):
+        rows.append(row)
+        if progress:
+            progress(len(rows), n)
+    return pd.DataFrame(sorted(rows, key=lambda r: r["run"]))
+
+
+def _serial(jobs):
+    for job in jobs:
+        yield _one_run(job)
+
+
+def _parallel(jobs, workers: int):
+    """Results as runs finish, at most two runs queued per worker (per-run progress, bounded
+    memory); on any exit the pool is shut down and queued runs cancelled."""
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),))
+    pending = set()
+    try:
         for job in jobs:
-            rows.append(_one_run(job))
-            if progress:
-                progress(len(rows))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for row in pool.map(_one_run, jobs, chunksize=max(1, n // (4 * workers))):
-                rows.append(row)
-                if progress:
-                    progress(len(rows))
-    return pd.DataFrame(rows)
+            pending.add(pool.submit(_one_run, job))
+            if len(pending) >= 2 * workers:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                yield from (f.result() for f in finished)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            yield from (f.result() for f in finished)
+    finally:
+        pool.shutdown(wait=not pending, cancel_futures=True)
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: a daemon thread ends the worker once its parent is gone (re-parented
+    to another process), so a killed Monte Carlo leaves no idle workers behind."""
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="zgtool-parent-watch", daemon=True).start()
 
 
 def summarize(df: pd.DataFrame, required_s: float) -> dict:

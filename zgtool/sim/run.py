@@ -11,8 +11,82 @@ from zgtool.report.microgravity import MicrogravityScore
 from zgtool.control.gains import GainSet
 from zgtool.io import write_log
 from zgtool.io.atomic import write_json
+from zgtool.flight.mission import MissionMode
 from zgtool.io.flightlog import POS, VEL
-from zgtool.sim.simulator import TRUE_ACC, SimConfig, SimOutcome, simulate_mission
+from zgtool.errors import require_in_range
+from zgtool.sim.simulator import SEED_MAX, TRUE_ACC, SimConfig, SimOutcome, StatePoint, simulate_mission
+
+#: A cut vehicle that ends at most this high (m) was cut on the ground: no fall, no impact.
+ON_GROUND_M = 0.05
+
+
+@dataclass(frozen=True)
+class MissionOutcome:
+    """How a flight ended, in numbers and in words (``describe``): exit status and its reason,
+    when and where the mission ended (the motor cut for a terminated flight), and for motors cut
+    in the air the highest point after the cut, the ground impact (time, speed) and the landing
+    point. Positions are NED from the launch point, on the true (simulated) state."""
+
+    status: str
+    reason: str | None
+    ended: StatePoint
+    apex_after_cut: StatePoint | None
+    ground_impact: StatePoint | None
+
+    @classmethod
+    def of(cls, outcome: SimOutcome) -> MissionOutcome:
+        cut = outcome.motors_cut
+        terminated = outcome.exit_status == "terminated" and cut is not None
+        fell = terminated and outcome.apex_after_cut is not None and outcome.apex_after_cut.altitude_m > ON_GROUND_M
+        return cls(outcome.exit_status, _reason(outcome.events), cut if terminated else outcome.ended,
+                   outcome.apex_after_cut if fell else None, outcome.ended if fell else None)
+
+    @property
+    def fall_height_m(self) -> float | None:
+        """Height fallen from the highest point after the cut to the ground (m)."""
+        return None if self.ground_impact is None else self.apex_after_cut.altitude_m - self.ground_impact.altitude_m
+
+    def to_dict(self) -> dict:
+        e, g = self.ended, self.ground_impact
+        return {"status": self.status, "reason": self.reason, "summary": self.describe(),
+                "ended_s": e.t_s, "ended_altitude_m": e.altitude_m, "ended_north_m": e.north_m,
+                "ended_east_m": e.east_m,
+                "ended_speed_mps": e.speed_mps,
+                "apex_after_cut_m": None if g is None else self.apex_after_cut.altitude_m,
+                "fall_height_m": self.fall_height_m,
+                "ground_impact_s": None if g is None else g.t_s,
+                "ground_impact_speed_mps": None if g is None else g.speed_mps,
+                "landing_north_m": None if g is None else g.north_m,
+                "landing_east_m": None if g is None else g.east_m}
+
+    def describe(self) -> str:
+        """One sentence: what happened, when, where."""
+        e, g = self.ended, self.ground_impact
+        why = f" ({self.reason})" if self.reason else ""
+        if self.status == "terminated":
+            head = f"terminated{why}: motors cut at {e.t_s:.2f} s, {e.altitude_m:.1f} m up"
+        elif self.status == "timeout":
+            head = f"time limit reached at {e.t_s:.2f} s, {e.altitude_m:.1f} m up{why}"
+        else:
+            head = f"{self.status}{why}: handed back to the pilot at {e.t_s:.2f} s, hovering {e.altitude_m:.1f} m up"
+        if g is None:
+            return f"{head}, {_place(e)}"
+        return (f"{head} at {e.speed_mps:.1f} m/s; coasted up to {self.apex_after_cut.altitude_m:.1f} m, fell and "
+                f"hit the ground at {g.t_s:.2f} s at {g.speed_mps:.1f} m/s, {_place(g)}")
+
+
+def _place(p: StatePoint) -> str:
+    return f"{np.hypot(p.north_m, p.east_m):.1f} m from the launch point (north {p.north_m:.1f} m, east {p.east_m:.1f} m)"
+
+
+def _reason(events) -> str | None:
+    """Why the mission was aborted or terminated: the reasons of those events, in turn."""
+    reasons = []
+    for _, text in events:
+        head, _, why = str(text).partition(": ")
+        if why and head in (MissionMode.ABORT, MissionMode.TERMINATE):
+            reasons.append(why)
+    return ", then ".join(reasons) or None
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,12 +106,21 @@ class MissionResult:
         """The flight as a table (SPEC 4.1 columns, ``true_acc_*``, ``mixer_level``, ``mode``)."""
         return self.outcome.log.to_pandas()
 
+    @property
+    def mission_outcome(self) -> MissionOutcome:
+        """How the flight ended (JSON ``outcome``)."""
+        return MissionOutcome.of(self.outcome)
+
     def geofence(self, vehicle) -> dict:
-        """The layered geofence's verdict over the logged track (zgtool.safety.geofence)."""
+        """The layered geofence's verdict over the logged track (zgtool.safety.geofence), with the
+        critical volume as the flight computer tests it (same margin and drag uncertainty), so
+        ``first_critical_breach_s`` is when the flight computer saw the breach."""
+        from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, DRAG_UNCERTAINTY
         from zgtool.safety.geofence import Geofence
 
         log = self.outcome.log
-        track = Geofence(vehicle).evaluate_track(log.t_s, log.stack(POS), log.stack(VEL))
+        fence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
+        track = fence.evaluate_track(log.t_s, log.stack(POS), log.stack(VEL))
         return {**track.to_dict(), "radius_m": vehicle.geofence.radius_m, "ceiling_m": vehicle.geofence.ceiling_m,
                 "events": [{"t_s": t, "event": e} for t, e in self.outcome.geofence_events]}
 
@@ -45,15 +128,16 @@ class MissionResult:
         return {
             "microgravity": self.score.to_dict(),
             "microgravity_true": self.score_true.to_dict(),
-            "faults": list(self.outcome.faults),
+            "faults": [f.to_dict() for f in self.outcome.faults],
             "geofence": self.geofence(vehicle),
             "exit_status": self.outcome.exit_status,
+            "outcome": self.mission_outcome.to_dict(),
             "events": [{"t_s": t, "event": e} for t, e in self.outcome.events],
             "duration_s": self.log.duration_s,
             "seed": self.seed,
             "config": {"dt_s": self.config.dt_s, "integrator": self.config.integrator,
                        "fixed_pitch": self.config.fixed_pitch,
-                       "faults": [f"{f.rotor}:{f.kind}@{f.t_s:g}" for f in self.config.faults]},
+                       "faults": [str(f) for f in self.config.faults]},
             "gains": {**self.gains.to_dict(), "source": self.gains.source},
             "vehicle": vehicle.source,
         }
@@ -74,6 +158,7 @@ def score_simulated(log, vehicle, true: bool = False) -> MicrogravityScore:
 
 def fly(vehicle, gains: GainSet, config: SimConfig, seed: int = 0, progress=None, truth=None) -> MissionResult:
     """Fly and score; ``truth`` (default ``vehicle``) is what the plant flies, see simulate_mission."""
+    require_in_range("seed", seed, 0, SEED_MAX)
     outcome = simulate_mission(vehicle, gains, config, np.random.default_rng(seed), progress, truth)
     return MissionResult(outcome, score_simulated(outcome.log, vehicle), score_simulated(outcome.log, vehicle, True),
                          gains, config, seed)

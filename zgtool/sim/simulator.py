@@ -12,14 +12,24 @@ from zgtool.control.gains import GainSet
 from zgtool.dynamics.integrators import INTEGRATORS
 from zgtool.dynamics.plant import N_STATE, STEPPERS, specific_force
 from zgtool.dynamics.quaternion import normalize
-from zgtool.errors import ZgtoolError
+from zgtool.errors import ParameterError, require_in_range
+from zgtool.flight.mission import MissionMode
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
-from zgtool.sim.actuators import FaultSpec, ServoChain
+from zgtool.sim.actuators import FaultKind, FaultSpec, ServoChain
 from zgtool.flight.flight_computer import FlightComputer
 from zgtool.dynamics.model import build_model
-from zgtool.sim.sensors import GustModel, SensorModel
+from zgtool.sim.sensors import GustModel, SensorModel, ned_velocity
 
 TRUE_ACC = ("true_acc_x_mps2", "true_acc_y_mps2", "true_acc_z_mps2")
+#: Plant step bounds (s): the seed's 0.004 s is the default; below 1e-4 s a mission takes 40x
+#: the default's run time for no visible change, above 0.02 s RK4 misses the servo lag.
+DT_MIN_S, DT_MAX_S = 1e-4, 0.02
+#: Simulated time limit bounds (s): the mission needs seconds; an hour of flight is ~6 min of CPU.
+MAX_TIME_MIN_S, MAX_TIME_MAX_S = 1.0, 3600.0
+#: Seeds are NumPy SeedSequence entropy, a non-negative integer; 32 bits as most tools take.
+SEED_MAX = 2 ** 32 - 1
+#: Largest mean wind or gust sigma accepted (m/s): far past what the vehicle could fly in.
+WIND_MAX_MPS = 100.0
 
 
 @dataclass(frozen=True)
@@ -37,18 +47,66 @@ class SimConfig:
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
-            raise ZgtoolError(f"integrator '{self.integrator}': must be one of {', '.join(INTEGRATORS)}")
-        if not 0 < self.dt_s <= 0.02:
-            raise ZgtoolError(f"dt: must be in (0, 0.02] s, got {self.dt_s}")
+            raise ParameterError({"integrator": self.integrator}, f"must be one of {', '.join(INTEGRATORS)}")
+        require_in_range("dt_s", self.dt_s, DT_MIN_S, DT_MAX_S, "s")
+        require_in_range("max_time_s", self.max_time_s, MAX_TIME_MIN_S, MAX_TIME_MAX_S, "s")
+        for i, w in enumerate(self.wind_ned_mps):
+            require_in_range(f"wind_ned_mps[{i}]", w, -WIND_MAX_MPS, WIND_MAX_MPS, "m/s")
+        require_in_range("gust_sigma_mps", self.gust_sigma_mps, 0.0, WIND_MAX_MPS, "m/s")
+        require_in_range("gust_correlation_s", self.gust_correlation_s, 0.0, MAX_TIME_MAX_S, "s", lo_open=True)
+        require_in_range("linger_s", self.linger_s, 0.0, MAX_TIME_MAX_S, "s")
+
+
+@dataclass(frozen=True)
+class FaultResult:
+    """One fault of a flight: an injected fault and when (if) the flight computer flagged it, or
+    a detection with no injected fault behind it (``kind`` None: a false alarm)."""
+
+    rotor: int
+    kind: FaultKind | None
+    injected_s: float | None
+    detected_s: float | None
+
+    @property
+    def false_alarm(self) -> bool:
+        return self.kind is None
+
+    def to_dict(self) -> dict:
+        return {"rotor": self.rotor, "kind": "false_alarm" if self.kind is None else str(self.kind),
+                "injected_s": self.injected_s, "detected_s": self.detected_s}
+
+
+@dataclass(frozen=True)
+class StatePoint:
+    """Where the (true) vehicle was at one instant: NED origin on the ground under the launch."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    altitude_m: float
+    speed_mps: float
+
+    @classmethod
+    def of(cls, t_s: float, x) -> StatePoint:
+        v = ned_velocity(x)
+        return cls(float(t_s), float(x[0]), float(x[1]), float(-x[2]), float(np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)))
 
 
 @dataclass(frozen=True, eq=False)
 class SimOutcome:
     log: FlightLog
     events: tuple[tuple[float, str], ...]
-    faults: tuple[dict, ...]
+    faults: tuple[FaultResult, ...]
     exit_status: str
     geofence_events: tuple[tuple[float, str], ...] = field(default=())
+    #: The true state when the flight computer first cut the motors (None: never cut).
+    motors_cut: StatePoint | None = None
+    #: The highest true state after the motors were cut (None: never cut).
+    apex_after_cut: StatePoint | None = None
+    #: The true state at the controller tick when the mission ended: the hand-back to the pilot
+    #: (completed, aborted), the last tick above the ground before a cut vehicle hit it
+    #: (terminated), or the last tick (timeout).
+    ended: StatePoint | None = None
 
 
 def initial_state(vehicle) -> list[float]:
@@ -75,8 +133,8 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     ctrl_dt = 1.0 / vehicle.imu.rate_hz
     substeps = max(1, int(round(ctrl_dt / config.dt_s)))
     if abs(substeps * config.dt_s - ctrl_dt) > 1e-9 * ctrl_dt:
-        raise ZgtoolError(f"dt: {config.dt_s} s must divide the controller period {ctrl_dt:g} s "
-                          f"(1 / imu.rate_hz) into whole steps")
+        raise ParameterError({"dt_s": config.dt_s}, f"must divide the controller period {ctrl_dt:g} s "
+                             "(1 / imu.rate_hz) into whole steps")
     h = ctrl_dt / substeps
     step = STEPPERS[config.integrator]
     p = model.plant
@@ -93,17 +151,23 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     u = (*x[13:17].tolist(), *[chain.inv_tau] * 4, 1.0, 1.0, 1.0, 1.0, air_cd, *config.wind_ned_mps)
     rec = _Recorder()
     t, end_at, status = 0.0, None, "timeout"
+    cut_at = ended = before = apex = None
     n_steps = int(config.max_time_s / ctrl_dt)
     for k in range(n_steps):
         t = k * ctrl_dt
         sf = specific_force(t, x, u, p)
         meas = sensors.measure(x, sf)
         decision = fc.step(t, meas)
+        if decision.cut and cut_at is None:
+            cut_at = StatePoint.of(t, x)
         chain.cut = chain.cut or decision.cut
         targets, inv_tau, scale = chain.inputs(t, decision.commands)
         wind = gusts.step()
         u = (*targets, *inv_tau, *scale, brake_cd if decision.air_brake else air_cd, *wind)
         rec.add(t, x, meas, sf, decision)
+        before = StatePoint.of(t, x) if end_at is None else None
+        if cut_at is not None and end_at is None and (apex is None or before.altitude_m > apex.altitude_m):
+            apex = before
         step(x, np.array(u), pv, tt, qt, h, substeps)
         x[6:10] = normalize(x[6], x[7], x[8], x[9])
         if progress is not None and k % 250 == 0:
@@ -112,32 +176,34 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
             status = _finished(fc, x)
             if status is not None:
                 end_at = t + config.linger_s
+                ended = before
         elif t >= end_at:
             break
     status = status or "timeout"
+    ended = ended or before
     faults = _fault_report(config.faults, fc.faults_detected)
-    return SimOutcome(rec.flight_log(), tuple(fc.mission.events), faults, status, tuple(fc.geofence_events))
+    return SimOutcome(rec.flight_log(), tuple(fc.mission.events), faults, status, tuple(fc.geofence_events),
+                      cut_at, apex, ended)
 
 
 def _finished(fc: FlightComputer, x) -> str | None:
     mission = fc.mission
-    if mission.mode == "terminate" and x[2] >= 0.0:
+    if mission.mode == MissionMode.TERMINATE and x[2] >= 0.0:
         return "terminated"
-    if mission.mode == "manual" and mission.completed:
-        aborted = any(e[1].startswith("abort") for e in mission.events)
+    if mission.mode == MissionMode.MANUAL and mission.completed:
+        aborted = any(e[1].startswith(MissionMode.ABORT) for e in mission.events)
         return "aborted" if aborted else "completed"
     return None
 
 
-def _fault_report(injected, detected) -> tuple[dict, ...]:
+def _fault_report(injected, detected) -> tuple[FaultResult, ...]:
     out = []
     for f in injected:
         hits = [t for rotor, t in detected if rotor == f.rotor and t >= f.t_s]
-        out.append({"rotor": f.rotor, "kind": f.kind, "injected_s": f.t_s,
-                    "detected_s": hits[0] if hits else None})
+        out.append(FaultResult(f.rotor, f.kind, f.t_s, hits[0] if hits else None))
     for rotor, t in detected:
         if not any(f.rotor == rotor and t >= f.t_s for f in injected):
-            out.append({"rotor": rotor, "kind": "false_alarm", "injected_s": None, "detected_s": t})
+            out.append(FaultResult(rotor, None, None, t))
     return tuple(out)
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from zgtool.control.gains import AxisGains, GainSet, Pid
-from zgtool.errors import ZgtoolError
+from zgtool.errors import ParameterError, ZgtoolError, require_in_range
 from zgtool.flight.inversion import ServoCompensator
 from zgtool.tuning import loops
 from zgtool.tuning.linearize import OperatingPoint, operating_points
@@ -46,6 +46,9 @@ AXES = ("roll", "pitch", "yaw")
 #: well-damped loop settles within about 2 (second-order rule t_s = 4 / (zeta w_n), Franklin,
 #: Powell & Emami-Naeini 7th ed. eq. 3.68); the slow PI tail of the rate loop needs up to 3.
 SETTLING_PERIODS = 3.0
+#: Upper bounds of the specification's numbers: far past anything meaningful, they only keep
+#: out values (inf, 1e308) the tuner's root finders cannot handle.
+SPEC_MAX_DB, SPEC_MAX_HZ, SPEC_MAX_PCT, SPEC_MAX_S = 60.0, 1000.0, 1000.0, 1000.0
 
 
 @dataclass(frozen=True)
@@ -62,12 +65,18 @@ class TuneSpec:
     accel_filter_hz: float = 5.0
 
     def __post_init__(self):
-        if not 0.0 < self.phase_margin_deg < 90.0:
-            raise ZgtoolError(f"--phase-margin-deg: must be in (0, 90) deg, got {self.phase_margin_deg}")
-        if not self.gain_margin_db > 0.0:
-            raise ZgtoolError(f"--gain-margin-db: must be > 0 dB, got {self.gain_margin_db}")
-        if self.rate_crossover_hz is not None and not self.rate_crossover_hz > 0:
-            raise ZgtoolError(f"--rate-crossover-hz: must be > 0 Hz, got {self.rate_crossover_hz}")
+        require_in_range("phase_margin_deg", self.phase_margin_deg, 0.0, 90.0, "deg", lo_open=True, hi_open=True)
+        require_in_range("gain_margin_db", self.gain_margin_db, 0.0, SPEC_MAX_DB, "dB", lo_open=True)
+        if self.rate_crossover_hz is not None:
+            require_in_range("rate_crossover_hz", self.rate_crossover_hz, 0.0, SPEC_MAX_HZ, "Hz", lo_open=True)
+        require_in_range("angle_ratio_max", self.angle_ratio_max, 0.0, 1.0, lo_open=True)
+        require_in_range("rate_overshoot_pct", self.rate_overshoot_pct, 0.0, SPEC_MAX_PCT, "%", lo_open=True)
+        require_in_range("angle_overshoot_pct", self.angle_overshoot_pct, 0.0, SPEC_MAX_PCT, "%", lo_open=True)
+        for name in ("rate_settling_s", "angle_settling_s"):
+            if getattr(self, name) is not None:
+                require_in_range(name, getattr(self, name), 0.0, SPEC_MAX_S, "s", lo_open=True)
+        require_in_range("derivative_cutoff_hz", self.derivative_cutoff_hz, 0.0, SPEC_MAX_HZ, "Hz", lo_open=True)
+        require_in_range("accel_filter_hz", self.accel_filter_hz, 0.0, SPEC_MAX_HZ, "Hz", lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -190,19 +199,20 @@ def tune_rate(ax: _Axis, spec: TuneSpec, wc_max: float, axis: str) -> Pid:
         wc = wc_max
     elif spec.rate_crossover_hz is not None:
         m = _rate_margins(ax, _rate_pid(ax, wc_max, a_min, _best_b(ax, wc_max, a_min)))
-        raise ZgtoolError(f"--rate-crossover-hz {spec.rate_crossover_hz:g}: {axis} rate loop reaches only "
-                          f"{m.phase_margin_deg:.1f} deg phase margin and {m.gain_margin_db:.1f} dB gain margin "
-                          f"there (servo lag, compensator filter and {ax.act.delay_s * 1e3:.1f} ms sample delay); "
-                          f"spec {spec.phase_margin_deg:g} deg / {spec.gain_margin_db:g} dB")
+        raise ParameterError({"rate_crossover_hz": spec.rate_crossover_hz},
+                             f"{axis} rate loop reaches only {m.phase_margin_deg:.1f} deg phase margin and "
+                             f"{m.gain_margin_db:.1f} dB gain margin there (servo lag, compensator filter and "
+                             f"{ax.act.delay_s * 1e3:.1f} ms sample delay); "
+                             f"spec {spec.phase_margin_deg:g} deg / {spec.gain_margin_db:g} dB")
     else:
         lo = CROSSOVER_FLOOR * wc_max
         if _rate_slack(ax, lo, a_min, spec)[0] < 0.0:
             m = _rate_margins(ax, _rate_pid(ax, lo, a_min, _best_b(ax, lo, a_min)))
-            raise ZgtoolError(f"--phase-margin-deg {spec.phase_margin_deg:g} / --gain-margin-db {spec.gain_margin_db:g}: "
-                              f"the {axis} rate loop reaches at most {m.phase_margin_deg:.1f} deg and "
-                              f"{m.gain_margin_db:.1f} dB at {lo / (2 * math.pi):.3g} Hz, the lowest crossover "
-                              f"allowed ({CROSSOVER_FLOOR:g} of the servo limit), with integral action at "
-                              f"{a_min:g} of the crossover (limit: PI phase lag, servo lag, sample delay)")
+            raise ParameterError({"phase_margin_deg": spec.phase_margin_deg, "gain_margin_db": spec.gain_margin_db},
+                                 f"the {axis} rate loop reaches at most {m.phase_margin_deg:.1f} deg and "
+                                 f"{m.gain_margin_db:.1f} dB at {lo / (2 * math.pi):.3g} Hz, the lowest crossover "
+                                 f"allowed ({CROSSOVER_FLOOR:g} of the servo limit), with integral action at "
+                                 f"{a_min:g} of the crossover (limit: PI phase lag, servo lag, sample delay)")
         wc = 0.999 * brentq(lambda x: _rate_slack(ax, x, a_min, spec)[0], lo, wc_max, xtol=1e-3 * wc_max)
     if _rate_slack(ax, wc, INTEGRAL_MAX, spec)[0] >= 0.0:
         a = INTEGRAL_MAX
@@ -231,8 +241,8 @@ def tune_angle(ax: _Axis, rate: Pid, spec: TuneSpec, wc_rate: float, axis: str) 
     if slack(wc_max)[0] < 0.0:
         lo = wc_max / 100.0
         if slack(lo)[0] < 0.0:
-            raise ZgtoolError(f"phase margin {spec.phase_margin_deg:g} deg: not reachable by the {axis} angle loop "
-                              "around its closed rate loop")
+            raise ParameterError({"phase_margin_deg": spec.phase_margin_deg},
+                                 f"not reachable by the {axis} angle loop around its closed rate loop")
         wc_max = 0.999 * brentq(lambda x: slack(x)[0], lo, wc_max, xtol=1e-3 * wc_max)
     return Pid(kp=slack(wc_max)[1])
 
@@ -251,9 +261,9 @@ def tune_vertical(act: loops.Actuator, gain: float, spec: TuneSpec, w: np.ndarra
 
     lo, hi = 0.05, 200.0
     if best_kp(lo)[0] < 0.0:
-        raise ZgtoolError(f"phase margin {spec.phase_margin_deg:g} deg / gain margin {spec.gain_margin_db:g} dB: "
-                          "not reachable by the vertical specific-force loop (accelerometer filter "
-                          f"{spec.accel_filter_hz:g} Hz, servo lag, sample delay)")
+        raise ParameterError({"phase_margin_deg": spec.phase_margin_deg, "gain_margin_db": spec.gain_margin_db},
+                             "not reachable by the vertical specific-force loop (accelerometer filter "
+                             f"{spec.accel_filter_hz:g} Hz, servo lag, sample delay)")
     ki = 0.999 * brentq(lambda x: best_kp(x)[0], lo, hi, xtol=1e-3) if best_kp(hi)[0] < 0.0 else hi
     return Pid(kp=best_kp(ki)[1], ki=ki)
 
@@ -271,7 +281,7 @@ def _setup(vehicle, spec: TuneSpec, model=None):
             for name, inertia, g in zip(AXES, vehicle.airframe.inertia_kg_m2, gains)}
     servo_limit = 1.0 / tau
     if spec.rate_crossover_hz is not None and 2.0 * math.pi * spec.rate_crossover_hz > servo_limit * (1 + 1e-9):
-        raise ZgtoolError(f"--rate-crossover-hz {spec.rate_crossover_hz:g}: above what the servo allows, "
+        raise ParameterError({"rate_crossover_hz": spec.rate_crossover_hz}, "above what the servo allows, "
                           f"its corner 1/(2 pi tau) = {servo_limit / (2 * math.pi):.3f} Hz "
                           f"(servo.time_constant_s = {tau:g} s)")
     wc_max = servo_limit if spec.rate_crossover_hz is None else 2.0 * math.pi * spec.rate_crossover_hz
