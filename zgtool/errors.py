@@ -1,4 +1,8 @@
-"""The one exception type that the CLI turns into a one-line message and exit code 1."""
+"""Refusals: the exception types the CLI turns into a one-line message and exit code 1.
+
+ZgtoolError for refused input; its subclass ParameterError names library parameters (never
+CLI flags), which the CLI shows as its own flags.
+"""
 
 import math
 
