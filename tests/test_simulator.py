@@ -69,6 +69,23 @@ def test_reference_mission_completes_inside_geofence(mission, vehicle):
     assert mission.score_true.curve_longest_s[mission.score_true.curve_thresholds_g.index(1e-2)] > 7.0
 
 
+def test_flight_starts_at_rest_on_the_ground(mission_ideal, vehicle):
+    # Issue 11 item 7: the vehicle starts in the contact's static sag, so the true specific force
+    # is -g0 from the first sample (before: ~0, a free-fall onto the skids). Spooling up to ground
+    # idle then lifts the skids out of part of the 1 cm sag: a bump under 0.05 g that has died
+    # out long before the ascent, and the ground wait the bias calibration averages sees rest.
+    from zgtool.constants import G0
+
+    log = mission_ideal.log
+    az = log["true_acc_z_mps2"]
+    assert az[0] == pytest.approx(-G0, abs=1e-9 * G0)
+    assert log["pos_d_m"][0] == pytest.approx(0.01, rel=0.01)            # sagged, weight on the skids
+    wait = log.t_s < vehicle.mission.countdown_s + 1.0
+    assert np.max(np.abs(az[wait] + G0)) < 0.05 * G0
+    assert abs(np.mean(az[wait] + G0)) < 1e-4                           # was 3.1e-3 m/s^2
+    assert np.max(np.abs(az[wait & (log.t_s > 1.0)] + G0)) < 1e-3
+
+
 def test_microgravity_floor_noise_free(mission_ideal):
     # With ideal sensors what is left is the 1-us PWM steps and the 5-us backlash: the coast
     # stays under 1e-3 g for most of its ~7.7 s (measured 6.9 s; entry and exit transients

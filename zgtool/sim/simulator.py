@@ -9,6 +9,7 @@ from typing import Callable
 import numpy as np
 
 from zgtool.control.gains import GainSet
+from zgtool.constants import G0
 from zgtool.dynamics.integrators import INTEGRATORS
 from zgtool.dynamics.plant import N_STATE, STEPPERS, specific_force
 from zgtool.dynamics.quaternion import normalize
@@ -28,6 +29,9 @@ DT_MIN_S, DT_MAX_S = 1e-4, 0.02
 MAX_TIME_MIN_S, MAX_TIME_MAX_S = 1.0, 3600.0
 #: Seeds are NumPy SeedSequence entropy, a non-negative integer; 32 bits as most tools take.
 SEED_MAX = 2 ** 32 - 1
+#: Newton steps that settle the vehicle on its ground contact at t = 0 (the first lands within
+#: the ground effect's height dependence of the sag, the next two within rounding).
+GROUND_SETTLE_ITERATIONS = 3
 #: Largest mean wind or gust sigma accepted (m/s): far past what the vehicle could fly in.
 WIND_MAX_MPS = 100.0
 
@@ -109,14 +113,32 @@ class SimOutcome:
     ended: StatePoint | None = None
 
 
-def initial_state(vehicle) -> list[float]:
+def initial_state(vehicle, model=None) -> list[float]:
+    """The state at t = 0: level, at the launch altitude and speed, servos at neutral (rotors
+    stopped for a fixed-pitch ``model``). Given the ``model``, a vehicle launched at rest from
+    the ground starts in the ground contact's static equilibrium, sagged by what of its weight
+    the rotors do not carry, so the accelerometer reads -g0 from the first sample."""
     x = [0.0] * N_STATE
     x[2] = -vehicle.mission.launch_altitude_m
     x[5] = -vehicle.mission.launch_speed_mps
     x[6] = 1.0
     for i in range(4):
-        x[13 + i] = vehicle.servo.neutral_us
+        x[13 + i] = 0.0 if model is not None and model.fixed_pitch else vehicle.servo.neutral_us
+    if model is not None and x[2] >= 0.0 and x[5] == 0.0:
+        _rest_on_ground(x, model.plant)
     return x
+
+
+def _rest_on_ground(x: list[float], plant) -> None:
+    """Set the sag x[2] where the contact spring carries the weight less the rotors' thrust:
+    body-z specific force -g0. Newton steps on sag with the spring's slope k / m (the contact is
+    linear in the sag; ground effect makes the thrust depend on height by far less)."""
+    k = plant.ground_k_n_per_m
+    if k <= 0.0:
+        return
+    rest = (*x[13:17], 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+    for _ in range(GROUND_SETTLE_ITERATIONS):
+        x[2] += plant.mass_kg * (G0 + specific_force(0.0, x, rest, plant)[2]) / k
 
 
 def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), rng: np.random.Generator | None = None,
@@ -140,9 +162,7 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     p = model.plant
     pv, tt, qt = p.packed
     fc = FlightComputer(vehicle, fc_model, gains, ctrl_dt)
-    x = np.array(initial_state(truth))
-    if model.fixed_pitch:
-        x[13:17] = 0.0
+    x = np.array(initial_state(truth, model))
     chain = ServoChain(truth, model, ctrl_dt, config.faults, initial_us=x[13:17].tolist())
     sensors = SensorModel.for_vehicle(truth, model.effects.accel_bias_mps2, rng, config.sensor_noise)
     gusts = GustModel(config.wind_ned_mps, config.gust_sigma_mps, config.gust_correlation_s, ctrl_dt, rng)
