@@ -177,3 +177,110 @@ def test_default_gains_are_what_tune_gives(vehicle):
     for veh in (vehicle, slow):
         assert resolve_gains(veh).to_dict() == tune_gains(veh).to_dict()
     assert resolve_gains(slow).roll.rate.kp != resolve_gains(vehicle).roll.rate.kp
+
+
+@pytest.mark.parametrize("args, flag, bound", [
+    (["--dt-s", "1e-300"], "--dt-s", "[0.0001, 0.02] s"),
+    (["--fault", "2:stuck@inf"], "--fault '2:stuck@inf'", "[0, 86400] s"),
+    (["--monte-carlo", "99999999999999999999999"], "--monte-carlo", "[1, 1000000] runs"),
+    (["--seed", "-1"], "--seed", "[0, 4294967295]"),
+    (["--max-time-s", "nan"], "--max-time-s", "[1, 3600] s"),
+])
+def test_simulate_options_are_validated(tmp_path, args, flag, bound):
+    # Issue 12's fuzz cases that were tracebacks: one line naming the flag and the bound, exit 1.
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+
+    res = CliRunner().invoke(app, ["simulate", "--out", str(tmp_path / "run"), *args])
+    err = res.stderr if hasattr(res, "stderr") else res.output
+    assert res.exit_code == 1, err
+    assert err.startswith(f"zgtool: error: {flag}") and bound in err and err.count("\n") == 1, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_monte_carlo_that_would_run_for_hours_needs_confirmation():
+    from zgtool.errors import ParameterError
+    from zgtool.sim.montecarlo import CONFIRM_ABOVE_S, check_runs, estimate_wall_s
+
+    n = 5000
+    assert estimate_wall_s(n, SimConfig(), 2) > CONFIRM_ABOVE_S
+    with pytest.raises(ParameterError, match=r"^n 5000: would run for up to \d+\.\d h .*confirm_long$") as exc:
+        check_runs(n, 0, SimConfig(), 2, confirm_long=False)
+    assert exc.value.render({"n": "--monte-carlo", "confirm_long": "--yes"}.get).endswith("give --yes")
+    check_runs(n, 0, SimConfig(), 2, confirm_long=True)                  # confirmed: accepted
+    check_runs(50, 0, SimConfig(), 2, confirm_long=False)                # minutes: no question asked
+
+
+def test_monte_carlo_progress_off_a_terminal_is_a_line_per_tenth(capsys):
+    from zgtool.cli.simulate import _RunProgress
+
+    with _RunProgress(37, "monte carlo") as bar:
+        for k in range(1, 38):
+            bar.update(k, 37)
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 10
+    assert lines[0].startswith("monte carlo: 4/37 runs (10 %)") and "s left" in lines[0]
+    assert lines[-1].startswith("monte carlo: 37/37 runs (100 %)")
+
+
+_KILLED_PARENT = """
+import sys
+from zgtool.vehicle import load_vehicle
+from zgtool.tuning.defaults import resolve_gains
+from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo
+from zgtool.sim.simulator import SimConfig
+v = load_vehicle()
+run_monte_carlo(v, resolve_gains(v), SimConfig(), n=40, seed=1, disp=load_dispersions(), workers=2)
+"""
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not __import__("pathlib").Path("/proc/self/task").exists(), reason="needs Linux /proc")
+def test_monte_carlo_workers_die_with_their_parent():
+    # Issue 12: kill -9 of a Monte Carlo left its workers alive and idle indefinitely. Each
+    # worker now watches its parent (every 0.5 s) and exits once it is gone.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    parent = subprocess.Popen([sys.executable, "-c", _KILLED_PARENT], cwd=os.getcwd())
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(workers) < 2 and time.monotonic() < deadline and parent.poll() is None:
+            time.sleep(0.2)
+            workers = _children(parent.pid)
+        assert len(workers) >= 2, "the Monte Carlo never started its workers"
+        time.sleep(1.0)                          # let them pick up runs
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 10.0
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)], "workers outlived their killed parent"
+    finally:
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
