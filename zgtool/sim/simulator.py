@@ -171,23 +171,20 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     u = (*x[13:17].tolist(), *[chain.inv_tau] * 4, 1.0, 1.0, 1.0, 1.0, air_cd, *config.wind_ned_mps)
     rec = _Recorder()
     t, end_at, status = 0.0, None, "timeout"
-    cut_at = ended = before = apex = None
+    ending = _Ending()
     n_steps = int(config.max_time_s / ctrl_dt)
     for k in range(n_steps):
         t = k * ctrl_dt
         sf = specific_force(t, x, u, p)
         meas = sensors.measure(x, sf)
         decision = fc.step(t, meas)
-        if decision.cut and cut_at is None:
-            cut_at = StatePoint.of(t, x)
+        if end_at is None:
+            ending.tick(t, x, decision.cut)
         chain.cut = chain.cut or decision.cut
         targets, inv_tau, scale = chain.inputs(t, decision.commands)
         wind = gusts.step()
         u = (*targets, *inv_tau, *scale, brake_cd if decision.air_brake else air_cd, *wind)
         rec.add(t, x, meas, sf, decision)
-        before = StatePoint.of(t, x) if end_at is None else None
-        if cut_at is not None and end_at is None and (apex is None or before.altitude_m > apex.altitude_m):
-            apex = before
         step(x, np.array(u), pv, tt, qt, h, substeps)
         x[6:10] = normalize(x[6], x[7], x[8], x[9])
         if progress is not None and k % 250 == 0:
@@ -196,14 +193,28 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
             status = _finished(fc, x)
             if status is not None:
                 end_at = t + config.linger_s
-                ended = before
+                ending.ended = ending.last
         elif t >= end_at:
             break
     status = status or "timeout"
-    ended = ended or before
     faults = _fault_report(config.faults, fc.faults_detected)
     return SimOutcome(rec.flight_log(), tuple(fc.mission.events), faults, status, tuple(fc.geofence_events),
-                      cut_at, apex, ended)
+                      ending.cut, ending.apex, ending.ended or ending.last)
+
+
+class _Ending:
+    """The true states SimOutcome reports, taken at controller ticks while the mission runs:
+    the motor cut, the highest point after it, the last tick (the end, once the mission ends)."""
+
+    def __init__(self):
+        self.cut = self.apex = self.last = self.ended = None
+
+    def tick(self, t: float, x, cut: bool) -> None:
+        self.last = StatePoint.of(t, x)
+        if cut and self.cut is None:
+            self.cut = self.last
+        if self.cut is not None and (self.apex is None or self.last.altitude_m > self.apex.altitude_m):
+            self.apex = self.last
 
 
 def _finished(fc: FlightComputer, x) -> str | None:
