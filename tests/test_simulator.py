@@ -222,6 +222,11 @@ def test_monte_carlo_progress_off_a_terminal_is_a_line_per_tenth(capsys):
     assert len(lines) == 10
     assert lines[0].startswith("monte carlo: 4/37 runs (10 %)") and "s left" in lines[0]
     assert lines[-1].startswith("monte carlo: 37/37 runs (100 %)")
+    with _RunProgress(6, "monte carlo") as bar:                          # fewer runs than tenths
+        for k in range(1, 7):
+            bar.update(k, 6)
+    assert [line.split(" runs")[0] for line in capsys.readouterr().out.splitlines()] == [
+        f"monte carlo: {k}/6" for k in range(1, 7)]
 
 
 _KILLED_PARENT = """

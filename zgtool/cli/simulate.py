@@ -99,12 +99,14 @@ class _RunProgress:
         if self.bar is not None:
             self.bar.update(self.task, completed=done)
             return
-        while done * 10 >= self.next_tenth * total and self.next_tenth <= 10:
-            self.next_tenth += 1
-            elapsed = time.monotonic() - self.started
-            left = elapsed * (total - done) / done
-            print(f"{self.label}: {done}/{total} runs ({100 * done // total} %), {elapsed:.0f} s elapsed, "
-                  f"~{left:.0f} s left", flush=True)
+        tenths = done * 10 // total
+        if tenths < self.next_tenth or self.next_tenth > 10:
+            return
+        self.next_tenth = tenths + 1
+        elapsed = time.monotonic() - self.started
+        left = elapsed * (total - done) / done
+        print(f"{self.label}: {done}/{total} runs ({100 * done // total} %), {elapsed:.0f} s elapsed, "
+              f"~{left:.0f} s left", flush=True)
 
 
 def _single(veh, gain_set, config, seed, out, json) -> None:
