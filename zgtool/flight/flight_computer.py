@@ -18,7 +18,7 @@ from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
                                    tilt_for_acceleration)
-from zgtool.flight.mission import MissionLogic, MissionPlan
+from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
 from zgtool.flight.estimator import WindEstimator, ZeroGModelEstimator
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
 
@@ -49,7 +49,12 @@ WIND_DEADBAND_MPS = 0.5
 #: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
 WIND_SETTLE_S = 0.5
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
-FLYING = ("ascent", "microgravity", "braking", "hold", "abort")
+FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
+                    MissionMode.ABORT})
+#: Modes on the ground before the mission switch (accelerometer bias calibrated, idle thrust).
+ON_GROUND = (MissionMode.MANUAL, MissionMode.COUNTDOWN)
+#: Modes in which a nominal-volume breach aborts the mission.
+ABORT_ON_NOMINAL_BREACH = (MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING)
 
 
 @dataclass
@@ -142,7 +147,7 @@ def thrust_readback_sigma_n(model: VehicleModel) -> float:
 @dataclass
 class Decision:
     commands: list[float]
-    mode: str
+    mode: MissionMode
     cut: bool
     air_brake: bool
     mixer_level: int
@@ -188,7 +193,7 @@ class FlightComputer:
         self.last_commands = [vehicle.servo.neutral_us] * 4
 
     def step(self, t: float, m: Measurements) -> Decision:
-        if self.mission.mode == "countdown":
+        if self.mission.mode == MissionMode.COUNTDOWN:
             self.accel_bias.observe(m.accel, m.q)
             if m.payload_accel is not None:
                 self.payload_bias.observe(m.payload_accel, m.q)
@@ -203,24 +208,24 @@ class FlightComputer:
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == "ascent" and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
+        if self.mission.mode == MissionMode.ASCENT and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
             self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
-        if self.mission.mode in ("ascent", "microgravity") and alt > ESTIMATOR_CLEAR_M:
+        if self.mission.mode in (MissionMode.ASCENT, MissionMode.MICROGRAVITY) and alt > ESTIMATOR_CLEAR_M:
             self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
                                         ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
-        gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == "ascent" else 0.0
+        gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == MissionMode.ASCENT else 0.0
         mode = self.mission.step(t, alt, climb, gain, density)
-        if mode == "terminate":
+        if mode == MissionMode.TERMINATE:
             self.last_commands = [self.vehicle.servo.neutral_us] * 4
             return Decision(self.last_commands, mode, True, False, 0)
-        if mode == "microgravity" and self.mission.entered_s == t:
+        if mode == MissionMode.MICROGRAVITY and self.mission.entered_s == t:
             self.zero_g.reset(zero_g_accel_z(m))
         collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio)
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
 
     def _monitor(self, t: float, m: Measurements, alt: float, density: float) -> None:
-        if self.mission.mode == "terminate":
+        if self.mission.mode == MissionMode.TERMINATE:
             return
         if self.detector is not None:
             # last_commands drove the servos over the period that ends at this sample
@@ -239,7 +244,7 @@ class FlightComputer:
         if not status.inside_critical:
             self.geofence_events.append((t, "critical volume breached: motors cut"))
             self.mission.terminate(t, "critical volume breached")
-        elif not status.inside_nominal and self.mission.mode in ("ascent", "microgravity", "braking"):
+        elif not status.inside_nominal and self.mission.mode in ABORT_ON_NOMINAL_BREACH:
             self.geofence_events.append((t, "nominal volume breached: abort"))
             self.mission.abort(t, "nominal volume breached")
 
@@ -248,17 +253,17 @@ class FlightComputer:
         weight = self.mass * G0
         t_full = 4.0 * self.model.thrust_max_n * ratio
         up_f = max(-m.accel[2], 0.0)
-        if mode in ("manual", "countdown") and not self.mission.completed:
+        if mode in ON_GROUND and not self.mission.completed:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
-        if mode == "microgravity":
+        if mode == MissionMode.MICROGRAVITY:
             accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
             return self.zero_g.step(accel_z, self._coast_thrust_n(m, density)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
-        vt = self._drift_velocity() if mode == "ascent" else (0.0, 0.0)
+        vt = self._drift_velocity() if mode == MissionMode.ASCENT else (0.0, 0.0)
         if vt != (0.0, 0.0):
             # enter the coast drifting with the air mass, as fast as the nominal cone allows
             an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m.vel[0] - vt[0], m.vel[1] - vt[1]))
-        if mode in ("ascent", "braking"):
+        if mode in (MissionMode.ASCENT, MissionMode.BRAKING):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
@@ -324,20 +329,20 @@ class FlightComputer:
         elif not self.model.fixed_pitch:
             cmds = [min(self.inverter.cmd_hi, max(self.inverter.cmd_lo, c)) for c in cmds]
         self.last_commands = cmds
-        return Decision(cmds, mode, False, mode == "braking", level)
+        return Decision(cmds, mode, False, mode == MissionMode.BRAKING, level)
 
 
 def rotor_positions(vehicle, model: VehicleModel, inverter: ThrustInverter, per_rotor_n: float, torque, ratio: float,
-                    mode: str) -> tuple[list[float], int]:
+                    mode: MissionMode) -> tuple[list[float], int]:
     """Torque (N m) and collective per rotor (N) -> actuator positions through the mixer and the
     static inversion, as the flight computer does in ``mode`` (before lag compensation and
     rounding); also the mixer's priority level. `zgtool tune` linearizes this same function."""
     af = vehicle.airframe
     plant = model.plant
     kq = inverter.yaw_effectiveness(per_rotor_n / ratio, plant.kq_nm_per_radps2 / max(plant.kt_n_per_radps2, 1e-12))
-    yaw = torque[2] / (4.0 * kq) if abs(kq) > MIN_YAW_EFFECTIVENESS_M and mode != "microgravity" else 0.0
+    yaw = torque[2] / (4.0 * kq) if abs(kq) > MIN_YAW_EFFECTIVENESS_M and mode != MissionMode.MICROGRAVITY else 0.0
     u_lo, u_hi = model.thrust_min_n * ratio, model.thrust_max_n * ratio
-    if mode != "microgravity" and per_rotor_n > 0.0:
+    if mode != MissionMode.MICROGRAVITY and per_rotor_n > 0.0:
         # Reaction torque is even in pitch: a rotor pushed through zero thrust reverses its
         # yaw effect (and the linearized yaw loop's sign). Outside the 0-g coast keep every
         # rotor on the positive branch.
