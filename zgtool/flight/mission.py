@@ -14,23 +14,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import StrEnum
 
 from zgtool.constants import G0
-
-
-class MissionMode(StrEnum):
-    """The mission phases. Members equal their strings, which are what logs (the CSV ``mode``
-    column, zgtool's ULog topic) and JSON carry."""
-
-    MANUAL = "manual"
-    COUNTDOWN = "countdown"
-    ASCENT = "ascent"
-    MICROGRAVITY = "microgravity"
-    BRAKING = "braking"
-    HOLD = "hold"
-    ABORT = "abort"
-    TERMINATE = "terminate"
+from zgtool.modes import MissionMode  # noqa: F401  (re-exported: the flight software's modes)
 
 
 #: Modes the mission can be aborted from (re-centre and hold); the ground modes and the cut cannot.

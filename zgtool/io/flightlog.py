@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from zgtool.errors import ZgtoolError
+from zgtool.modes import MissionMode
 
 ACC = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
 GYRO = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
@@ -24,7 +25,7 @@ BATTERY = ("battery_v",)
 PAYLOAD_ACC = ("payload_acc_x_mps2", "payload_acc_y_mps2", "payload_acc_z_mps2")
 #: Every numeric channel SPEC section 4.1 names, in its column order.
 STANDARD_CHANNELS = ACC + GYRO + QUAT + POS + VEL + SERVO_CMD + SERVO_POS + BATTERY + ROTOR_RPM + PAYLOAD_ACC
-MODES = ("manual", "countdown", "ascent", "microgravity", "braking", "hold", "abort", "terminate")
+MODES = tuple(m.value for m in MissionMode)
 
 #: Channels each consumer needs (SPEC section 4.1, "required for").
 REQUIRED_FOR = {
