@@ -89,3 +89,15 @@ def test_completed_mission_ends_hovering_at_the_park_altitude(vehicle):
     assert o["ended_altitude_m"] == pytest.approx(vehicle.mission.park_altitude_m, abs=0.5)
     assert math.hypot(o["ended_north_m"], o["ended_east_m"]) < vehicle.geofence.radius_m
     assert d["geofence"]["first_critical_breach_s"] is None
+
+
+def test_the_run_folder_page_states_the_outcome(stuck, vehicle, tmp_path):
+    # report.html of a faulted run says how it ended, not only "terminated" (issue 11 item 3).
+    import html
+
+    from zgtool.sim.run import write_run
+
+    page = write_run(stuck, vehicle, tmp_path)["html"].read_text()
+    assert "<h2>Outcome</h2>" in page
+    assert html.escape(stuck.mission_outcome.describe()) in page
+    assert "hit the ground" in page

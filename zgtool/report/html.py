@@ -159,13 +159,16 @@ def _comparison_section(result: ReportResult) -> str:
             + _figure("Levels aligned at each longest-window start", plots.aligned_levels_figure(result.flights, labels)))
 
 
-def render_html(result: ReportResult) -> str:
+def render_html(result: ReportResult, outcome: str | None = None) -> str:
+    """The page; ``outcome`` (a simulated flight's outcome in words) is stated under the title."""
     flights = result.flights
     title = ("Microgravity report: " + Path(flights[0].source).name if len(flights) == 1
              else f"Microgravity comparison of {len(flights)} flights")
     body = [f"<h1>{_e(title)}</h1>",
             f'<p class="note">zgtool {__version__}; level = |specific force| / g0; a level under the '
             "sensor noise floor is not claimed.</p>"]
+    if outcome:
+        body.append(f"<h2>Outcome</h2><p>{_e(outcome)}</p>")
     if len(flights) > 1:
         body.append(_comparison_section(result))
     for a in flights:
@@ -176,6 +179,6 @@ def render_html(result: ReportResult) -> str:
             + "".join(body) + "</body></html>\n")
 
 
-def write_html(result: ReportResult, path: str | Path) -> None:
+def write_html(result: ReportResult, path: str | Path, outcome: str | None = None) -> None:
     """Render and write the report atomically."""
-    write_text(path, render_html(result))
+    write_text(path, render_html(result, outcome))

@@ -186,5 +186,6 @@ def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | N
                                f"zgtool simulate ({vehicle.source}): longest window {result.score.longest_window_s:.2f} s "
                                f"measured, {result.score_true.longest_window_s:.2f} s true",
                                fixed_pitch=result.config.fixed_pitch), paths["figure"])
-    write_html(ReportResult((assess_log(result.log, vehicle),)), paths["html"])
+    write_html(ReportResult((assess_log(result.log, vehicle),)), paths["html"],
+               outcome=result.mission_outcome.describe())
     return paths
