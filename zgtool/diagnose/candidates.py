@@ -11,7 +11,8 @@ by switching the effect on in the plant parameters, never by a second copy of th
   change between climb and descent -- unlike drag, which goes as w|w|.
 - ground_effect: T_IGE/T_OGE = 1 / (1 - k (R/4z)^2) (Cheeseman & Bennett, ARC R&M 3021): only
   within a few rotor radii of the ground.
-- body_drag: every drag coefficient times one factor: quadratic in air speed, w|w|.
+- body_drag: the axial drag coefficient and the lateral drag area, each times its own factor
+  (SPEC 5): quadratic in air speed, w|w| along body z, u|u| and v|v| across.
 - rotor_speed_droop: thrust ~ (1 - c E)^2 with E the energy drawn (Leishman eq. 2.7): grows
   through the flight, independent of speed.
 - servo_lag, servo_deadband, actuator_delay: the servo positions the commands produce
@@ -20,8 +21,16 @@ by switching the effect on in the plant parameters, never by a second copy of th
   Lag and delay are told apart by how the error grows with the command's rate of change
   (a lag's error ~ tau * du/dt, phase growing with frequency, magnitude falling) against a
   delay's pure phase shift: the fit of the exact servo model does that.
-- accel_bias: a constant offset of the accelerometer only: the accelerometer channel moves, the
-  kinematic specific force (from the logged velocity) does not. A real force moves both.
+- accel_bias: a constant offset of the accelerometer only: it shows in the sensor channel
+  (accelerometer minus the kinematic specific force from the logged velocity), where every force
+  model error cancels. A real force moves the accelerometer channel and not the sensor channel.
+- rotor_speed_droop, with logged rotor speed: the speed itself is a channel (1 - c E).
+
+Nuisances, fitted before any effect and again with every one (``Context``): the skew of the
+commands against the other channels (at most one sample, SPEC 4.1), and a correction of the
+stand's thrust curve within its local uncertainty (``zgtool.diagnose.noise.thrust_uncertainty_n``):
+three Legendre terms over the flight's command range, each scaled by that uncertainty, with a unit
+Gaussian prior on their coefficients (a ridge; profiled out in closed form, the correction is linear).
 
 Each candidate maps its parameters to what they switch on (``spec``); ``joint`` merges the specs of
 effects already found with a new one, so several effects are fitted together.
@@ -34,10 +43,18 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numpy.polynomial import legendre
 
+from zgtool.atmosphere import isa_density
+from zgtool.diagnose.noise import MODEL_TOLERANCE, stand_residuals, thrust_uncertainty_n
 from zgtool.diagnose.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
 from zgtool.dynamics.model import build_model
+
+#: Legendre terms of the thrust-curve correction (offset, slope, curvature over the commands flown).
+THRUST_CORRECTION_TERMS = 3
+#: Channels that carry physical (force or sensor) evidence: the physical gap is taken over them.
+PHYSICAL_KINDS = ("acc", "sens", "rpm")
 
 
 @dataclass(frozen=True)
@@ -49,58 +66,155 @@ class Parameter:
 
     @property
     def unit(self) -> str:
-        return EFFECT_PARAMETERS_UNITS[self.name]
+        return EFFECT_PARAMETERS_UNITS.get(self.name, "s")
 
 
 EFFECT_PARAMETERS_UNITS = {p: spec[1] for params in EFFECT_PARAMETERS.values() for p, spec in params.items()}
+#: The nuisance parameter servo candidates are refitted with (not an effect parameter).
+SKEW = "command_skew_s"
 
 
 @dataclass(frozen=True)
 class Prediction:
-    """Model side of each channel: accelerometer and kinematic specific force (n, 3), decimated,
-    and full-rate servo positions (N, 4) or None."""
+    """Model side of each channel, decimated: accelerometer (n, 3), sensor channel (n, 3: the
+    accelerometer offset), servo positions (n, 4) or None, rotor-speed ratio (n,) or None."""
 
     acc: np.ndarray
-    kin: np.ndarray
+    sens: np.ndarray
     servo: np.ndarray | None
+    rpm: np.ndarray | None
 
 
 class Context:
-    """One log and the vehicle's model: the baseline prediction every candidate starts from."""
+    """One log and the vehicle's model: noise model, nuisances, and the baseline prediction."""
 
-    def __init__(self, data: ReplayData, vehicle):
+    def __init__(self, data: ReplayData, vehicle, skew_s: float = 0.0):
         self.data = data
         self.vehicle = vehicle
         self.plant = vehicle_plant(vehicle)
         self.bias = np.asarray(build_model(vehicle).effects.accel_bias_mps2)
         self.servo_params = servo_defaults(vehicle)
-        self.base_servo = full_servo_positions(data, vehicle)
-        base = model_output(data, self.plant)
-        self.base = Prediction(base.specific_force + self.bias, base.specific_force,
-                               self.base_servo if data.positions_measured else None)
+        self.skew_s = float(skew_s)
+        self.dt_s = float(np.median(np.diff(data.full_t_s)))
+        self._positions = {}
+        self.servo_meas = data.lowpass_decimate(data.servo_pos_us) if data.positions_measured else None
+        self.base_servo = self.positions({})[0]
+        base = model_output(data, self.plant, positions=None if data.positions_measured else self.base_servo)
+        self.base_energy = base.energy_j
+        self.base = self._prediction(base.specific_force, base.energy_j, self.plant, self.positions({}), None)
+        self.sigma = self._noise_model()
+        self.thrust_basis = self._thrust_basis()
 
-    def predict_spec(self, spec: dict) -> Prediction:
-        """The model with some effects switched on: ``spec`` = {"plant": PlantParams fields,
-        "servo": {"tau", "width", "delay"}, "bias": accelerometer offset (3,) on top of the
-        model's}. With read-back positions the servo effects show in the servo channel only (the
-        forces use the measured positions); without, through the forces."""
-        plant_fields, servo, bias = spec.get("plant", {}), spec.get("servo", {}), spec.get("bias")
-        servo_out, force_pos = self.base.servo, None
-        if servo:
-            tau0, width0, delay0 = self.servo_params
-            pos = full_servo_positions(self.data, self.vehicle, servo.get("tau", tau0), servo.get("width", width0),
-                                       servo.get("delay", delay0))
-            if self.data.positions_measured:
-                servo_out = pos
-            else:
-                force_pos = pos
-        if plant_fields or force_pos is not None:
-            plant = dataclasses.replace(self.plant, **plant_fields) if plant_fields else self.plant
-            sf = model_output(self.data, plant, positions=force_pos).specific_force
-        else:
-            sf = self.base.kin
+    # --- prediction -------------------------------------------------------------------------
+    def positions(self, servo: dict) -> np.ndarray:
+        """Full-rate servo positions from the commands (the servo effects in ``servo`` and the
+        command skew applied), cached by parameters."""
+        tau0, width0, delay0 = self.servo_params
+        key = (servo.get("tau", tau0), servo.get("width", width0), servo.get("delay", delay0),
+               servo.get("skew", self.skew_s))
+        if key not in self._positions:
+            if len(self._positions) > 64:
+                self._positions.clear()
+            full = full_servo_positions(self.data, self.vehicle, key[0], key[1], key[2] + key[3])
+            self._positions[key] = (full, self.data.lowpass_decimate(full) if self.data.positions_measured else None)
+        return self._positions[key]
+
+    def _prediction(self, sf, energy, plant, servo, bias) -> Prediction:
+        """``servo``: (full-rate, low-passed decimated) positions from ``positions``."""
         offset = self.bias if bias is None else self.bias + np.asarray(bias, dtype=float)
-        return Prediction(sf + offset, sf, servo_out)
+        d = self.data
+        rpm = None if d.rpm_ratio is None else 1.0 - plant.droop_per_j * energy
+        return Prediction(sf + offset, np.broadcast_to(offset, sf.shape), servo[1], rpm)
+
+    def predict_spec(self, spec: dict, physical: bool = False) -> Prediction:
+        """The model with some effects switched on: ``spec`` = {"plant": PlantParams fields,
+        "servo": {"tau", "width", "delay", "skew"}, "bias": accelerometer offset (3,) on top of
+        the model's}. With read-back positions the forces use the measured positions (servo
+        effects show in the servo channel) unless ``physical``: then they use the modelled ones,
+        as a log without read-back does."""
+        plant_fields, servo, bias = spec.get("plant", {}), spec.get("servo", {}), spec.get("bias")
+        modelled = not self.data.positions_measured or physical
+        pos = self.positions(servo)
+        if plant_fields or (modelled and (servo or physical)):
+            plant = dataclasses.replace(self.plant, **plant_fields) if plant_fields else self.plant
+            out = model_output(self.data, plant, positions=pos[0] if modelled else None)
+            return self._prediction(out.specific_force, out.energy_j, plant, pos, bias)
+        return self._prediction(self.base.acc - self.bias, self.base_energy, self.plant, pos, bias)
+
+    # --- channels and their noise -------------------------------------------------------------
+    def residuals(self, pred: Prediction) -> dict[str, np.ndarray]:
+        """Measured minus model, per channel, on the samples the comparison uses."""
+        d = self.data
+        u = d.use
+        out = {}
+        for i, a in enumerate("xyz"):
+            out[f"acc_{a}"] = (d.acc_meas[:, i] - pred.acc[:, i])[u]
+        for i, a in enumerate("xyz"):
+            out[f"sens_{a}"] = (d.acc_meas[:, i] - d.kin_sf[:, i] - pred.sens[:, i])[u]
+        if pred.servo is not None:
+            for i in range(4):
+                out[f"servo_{i + 1}"] = (self.servo_meas[:, i] - pred.servo[:, i])[u]
+        if pred.rpm is not None:
+            out["rpm"] = (d.rpm_ratio - pred.rpm)[u]
+        return out
+
+    def _noise_model(self) -> dict[str, np.ndarray]:
+        """sigma per channel and used sample: measurement noise (from the log's high band) and
+        model floor (stated tolerance; for the vertical force the thrust curve's local
+        uncertainty, summed over the rotors since they share one curve)."""
+        d, ms = self.data, self.data.meas_sigma
+        n = int(d.use.sum())
+        out = {}
+        for a in "xyz":
+            out[f"acc_{a}"] = np.full(n, np.hypot(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"]))
+            out[f"sens_{a}"] = np.full(n, np.sqrt(ms[f"acc_{a}"] ** 2 + ms[f"kin_{a}"] ** 2 + MODEL_TOLERANCE["sens"] ** 2))
+        out["acc_z"] = np.sqrt(out["acc_z"] ** 2 + self._thrust_sigma_mps2() ** 2)
+        for i in range(4):
+            if f"servo_{i + 1}" in ms:
+                out[f"servo_{i + 1}"] = np.full(n, np.hypot(ms[f"servo_{i + 1}"], MODEL_TOLERANCE["servo"]))
+        if "rpm" in ms:
+            out["rpm"] = np.full(n, np.hypot(ms["rpm"], MODEL_TOLERANCE["rpm"]))
+        return out
+
+    def _stand_points(self):
+        if not hasattr(self, "_stand"):
+            spec = self.vehicle.thrust_curve
+            self._stand = stand_residuals(spec.curve, getattr(spec, "stand_csv", None))
+        return self._stand
+
+    def _rotor_positions_used(self) -> np.ndarray:
+        d = self.data
+        return d.servo_pos_us if d.positions_measured else self.base_servo
+
+    def _density_ratio(self) -> np.ndarray:
+        d = self.data
+        alt = -d.x_full[:, 2]
+        return isa_density(alt) / self.plant.stand_density
+
+    def _thrust_sigma_mps2(self) -> np.ndarray:
+        """The stand curve's local thrust uncertainty as vertical specific force (m/s^2)."""
+        curve = self.vehicle.thrust_curve.curve
+        pos = self._rotor_positions_used()
+        sig = thrust_uncertainty_n(pos, self._stand_points(), curve.rmse_n).sum(axis=1)
+        full = sig * self._density_ratio() / self.plant.mass_kg
+        return self.data.lowpass_decimate(full)[self.data.use]
+
+    def _thrust_basis(self) -> np.ndarray:
+        """(n_used, terms) vertical specific force of a unit coefficient of each correction term."""
+        curve = self.vehicle.thrust_curve.curve
+        pos = self._rotor_positions_used()
+        lo, hi = float(pos.min()), float(pos.max())
+        x = np.clip((pos - 0.5 * (lo + hi)) / max(0.5 * (hi - lo), 1e-6), -1.0, 1.0)
+        sig = thrust_uncertainty_n(pos, self._stand_points(), curve.rmse_n)
+        ratio = self._density_ratio() / self.plant.mass_kg
+        cols = []
+        for j in range(THRUST_CORRECTION_TERMS):
+            coef = np.zeros(j + 1)
+            coef[j] = 1.0
+            # thrust acts along body -z: more thrust is a more negative specific force
+            full = -(sig * legendre.legval(x, coef)).sum(axis=1) * ratio
+            cols.append(self.data.lowpass_decimate(full)[self.data.use])
+        return np.column_stack(cols)
 
 
 @dataclass(frozen=True)
@@ -109,9 +223,14 @@ class Candidate:
     parameters: tuple[Parameter, ...]
     spec: Callable[[np.ndarray], dict]     # parameters -> what they switch on (Context.predict_spec)
     linear: bool = False      # prediction affine in the parameters (closed-form least squares)
+    nuisances: int = 0        # trailing parameters that are nuisances, not the effect's
 
-    def predict(self, ctx: Context, theta) -> Prediction:
-        return ctx.predict_spec(self.spec(np.asarray(theta, dtype=float)))
+    def predict(self, ctx: Context, theta, physical: bool = False) -> Prediction:
+        return ctx.predict_spec(self.spec(np.asarray(theta, dtype=float)), physical)
+
+    @property
+    def effect_parameters(self) -> tuple[Parameter, ...]:
+        return self.parameters[:len(self.parameters) - self.nuisances]
 
 
 def _inflow(th) -> dict:
@@ -123,7 +242,7 @@ def _ground(th) -> dict:
 
 
 def _drag(th) -> dict:
-    return {"plant": {"drag_factor": float(th[0])}}
+    return {"plant": {"drag_factor": float(th[0]), "lateral_drag_factor": float(th[1])}}
 
 
 def _droop(th) -> dict:
@@ -131,39 +250,56 @@ def _droop(th) -> dict:
 
 
 def _lag(th) -> dict:
-    return {"servo": {"tau": float(th[0])}}
+    return {"servo": {"tau": float(th[0]), "skew": float(th[1])}}
 
 
 def _deadband(th) -> dict:
-    return {"servo": {"width": float(th[0])}}
+    return {"servo": {"width": float(th[0]), "skew": float(th[1])}}
 
 
 def _delay(th) -> dict:
-    return {"servo": {"delay": float(th[0])}}
+    return {"servo": {"delay": float(th[0]), "skew": float(th[1])}}
 
 
 def _bias(th) -> dict:
     return {"bias": np.asarray(th, dtype=float)}
 
 
-#: The library, in SPEC section 5 order. Bounds are physical: a factor or strength cannot be
-#: negative; time constants, delays and widths cover 0 to several times the reference servo's.
-CANDIDATES: tuple[Candidate, ...] = (
-    Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.0, 0.5, 2.0, 6.0)),
-                               Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow),
-    Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
-    Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (0.5, 1.0, 2.0, 4.0)),), _drag),
-    Candidate("rotor_speed_droop", (Parameter("fraction_per_kj", 0.0, 0.02, (0.0, 1e-3, 5e-3)),), _droop),
-    Candidate("servo_lag", (Parameter("time_constant_s", 0.002, 0.6, (0.03, 0.075, 0.15, 0.3)),), _lag),
-    Candidate("servo_deadband", (Parameter("deadband_us", 0.0, 80.0, (0.0, 5.0, 15.0, 40.0)),), _deadband),
-    Candidate("actuator_delay", (Parameter("delay_s", 0.0, 0.3, (0.0, 0.02, 0.06, 0.15)),), _delay),
-    Candidate("accel_bias", tuple(Parameter(f"bias_{a}_mps2", -3.0, 3.0, (0.0,)) for a in "xyz"), _bias,
-              linear=True),
-)
+def _skew(dt_s: float) -> Parameter:
+    return Parameter(SKEW, -dt_s, dt_s, (0.0,))
 
 
-def candidate(name: str) -> Candidate:
-    for c in CANDIDATES:
+def candidates_for(dt_s: float) -> tuple["Candidate", ...]:
+    """The library, in SPEC section 5 order, for a log sampled every ``dt_s``. Bounds are
+    physical: a factor or strength cannot be negative; time constants, delays and widths cover 0
+    to several times the reference servo's. Servo candidates carry the command skew (at most one
+    sample either way, SPEC 4.1) as a nuisance refitted with them: a lag or delay must not be
+    credited with what the logger's sampling did."""
+    skew = _skew(dt_s)
+    return (
+        Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.0, 0.5, 2.0, 6.0)),
+                                   Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow),
+        Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
+        Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (0.5, 1.0, 2.0, 4.0)),
+                                Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag),
+        Candidate("rotor_speed_droop", (Parameter("fraction_per_kj", 0.0, 0.02, (0.0, 1e-3, 5e-3)),), _droop),
+        Candidate("servo_lag", (Parameter("time_constant_s", 0.002, 0.6, (0.03, 0.075, 0.15, 0.3)), skew), _lag,
+                  nuisances=1),
+        Candidate("servo_deadband", (Parameter("deadband_us", 0.0, 80.0, (0.0, 5.0, 15.0, 40.0)), skew), _deadband,
+                  nuisances=1),
+        Candidate("actuator_delay", (Parameter("delay_s", 0.0, 0.3, (0.0, 0.02, 0.06, 0.15)), skew), _delay,
+                  nuisances=1),
+        Candidate("accel_bias", tuple(Parameter(f"bias_{a}_mps2", -3.0, 3.0, (0.0,)) for a in "xyz"), _bias,
+                  linear=True),
+    )
+
+
+#: The library at the reference log rate (250 Hz), for callers that want names and bounds.
+CANDIDATES: tuple[Candidate, ...] = candidates_for(0.004)
+
+
+def candidate(name: str, dt_s: float = 0.004) -> Candidate:
+    for c in candidates_for(dt_s):
         if c.name == name:
             return c
     raise KeyError(name)
@@ -173,7 +309,8 @@ def joint(found, cand: Candidate) -> Candidate:
     """``cand`` fitted together with the effects already found (``[(Candidate, theta), ...]``),
     whose parameters start from their fitted values and are refitted with it: an effect fitted
     alone absorbs part of a second one's signature (e.g. a drag factor pulled by an accelerometer
-    bias), and that leftover would hide the second effect."""
+    bias), and that leftover would hide the second effect. Nuisances of the found effects are
+    held (one skew per log: the newest candidate's is refitted)."""
     parts = [c for c, _ in found] + [cand]
     params = tuple(dataclasses.replace(p, grid=(float(v),)) for c, th in found for p, v in zip(c.parameters, th))
     sizes = np.cumsum([0] + [len(c.parameters) for c in parts])
@@ -188,4 +325,5 @@ def joint(found, cand: Candidate) -> Candidate:
                 out["bias"] = one["bias"] if out["bias"] is None else out["bias"] + one["bias"]
         return out
 
-    return Candidate(cand.name, params + cand.parameters, spec, linear=all(c.linear for c in parts))
+    return Candidate(cand.name, params + cand.parameters, spec, linear=all(c.linear for c in parts),
+                     nuisances=cand.nuisances)

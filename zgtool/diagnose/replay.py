@@ -30,9 +30,12 @@ from zgtool.constants import G0
 from zgtool.dynamics.plant import PlantParams, forces_moments
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.diagnose.noise import HF_BAND_START_CUTOFFS, independent_fraction, noise_bandwidth_hz, white_density
 from zgtool.dynamics.model import build_model
 from zgtool.models.servo import simulate_servo
+from zgtool.report.assess import assess_log
+from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
 
 #: Modes the model cannot replay: motors cut (thrust scale unknown to the model).
 EXCLUDED_MODES = ("terminate",)
@@ -47,6 +50,13 @@ EDGE_MARGIN_CYCLES = 1.5
 #: The same for ground contact, longer: lift-off releases the contact load and starts a ~50 m/s^2
 #: climb step at once, and at 1.5 periods 1 % of that (0.5 m/s^2) is still 20 noise floors.
 CONTACT_MARGIN_CYCLES = 2.0
+#: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
+#: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
+MIN_USED_SAMPLES = 50
+#: Missing samples are bridged (linear in time for states, held for commands); a bridge longer
+#: than this many low-pass periods has no information to bridge with: its span, widened by the
+#: filter's memory, is left out of the comparison.
+MAX_BRIDGE_CYCLES = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +80,10 @@ class ReplayData:
     model_index: np.ndarray      # full-rate indices where the model is evaluated
     sos_model: np.ndarray        # the same low-pass designed at the model grid's rate
     dec_in_model: np.ndarray     # decimated sample -> model-grid index
+    rpm_ratio: np.ndarray | None = None   # (n,) logged rotor speed / nominal, mean of rotors, or None
+    meas_sigma: dict | None = None        # channel -> measurement noise after the low-pass (1 sigma)
+    independent: float = 1.0              # independent samples per decimated sample (noise model)
+    bridged_samples: int = 0              # missing samples bridged before filtering
     source: str = "<memory>"
 
     @property
@@ -91,13 +105,16 @@ class ReplayData:
 
 
 def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10.0,
-            trim_s: float = 1.5, model_rate_hz: float = 50.0) -> ReplayData:
+            trim_s: float = 0.0, model_rate_hz: float = 50.0) -> ReplayData:
     """Filter, decimate and assemble the plant states of a log (see the module docstring).
 
     The model is evaluated on the raw states every ``model_rate_hz`` (its output has little
-    content above the servo bandwidth, a few Hz), then filtered with the same Butterworth
-    designed at that rate; the measurements are filtered at the log rate."""
+    content above the servo bandwidth, a few Hz), then interpolated back and filtered with the
+    same Butterworth as the measurements. Nothing is trimmed but what the filter needs (the same
+    filter runs on both sides of every comparison, so its start-up cancels); missing samples are
+    bridged first (``bridge_missing``)."""
     log.require("diagnose", ACC + GYRO + QUAT + POS + VEL + SERVO_CMD)
+    log, bridged, long_gaps = bridge_missing(log, MAX_BRIDGE_CYCLES / cutoff_hz)
     fs = log.rate_hz
     t = log.t_s
     if log.duration_s < 4 * trim_s + 2.0:
@@ -133,20 +150,84 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     # at well under a centimetre, and nothing else in the plant cares about centimetres.
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
-    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES)
+    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
     # Keep away from left-out stretches by the filter's memory, or their (unmodelled) loads
     # leak into the kept samples through the low-pass.
     use_full = _erode(use_full, EDGE_MARGIN_CYCLES / cutoff_hz * fs)
     use_full &= _erode(height > MIN_HEIGHT_M, CONTACT_MARGIN_CYCLES / cutoff_hz * fs)
     use = use_full[index]
-    if use.sum() < 20:
-        raise ZgtoolError(f"{log.source}: field 'pos_d_m': fewer than 20 airborne samples to replay")
+    if use.sum() < MIN_USED_SAMPLES:
+        raise ZgtoolError(f"{log.source}: field 'pos_d_m': {int(use.sum())} airborne samples at {fs / d_step:.0f} Hz "
+                          f"left to replay ({bridged} missing samples bridged); the fit needs {MIN_USED_SAMPLES}")
     lp = lambda a: signal.sosfiltfilt(sos, a, axis=0)[index]  # noqa: E731
+    has_rpm = all(name in log for name in ROTOR_RPM)
+    rpm = log.stack(ROTOR_RPM).mean(axis=1) / vehicle.rotor.speed_rpm if has_rpm else None
+    sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos)
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
-                      model_index, sos_model, index // m_step, log.source)
+                      model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
+                      independent_fraction(sos, fs, fs / d_step), bridged, log.source)
     x[:, 13:17] = data.servo_pos_us if has_pos else full_servo_positions(data, vehicle)
     return data
+
+
+def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool) -> dict[str, float]:
+    """Measurement noise (1 sigma) of each compared channel after the low-pass, from the white
+    density of its raw signal's high band (zgtool.diagnose.noise). The kinematic channel's source
+    is the velocity (NED; body x, y take the horizontal mean), differentiated."""
+    fs = log.rate_hz
+    lo = HF_BAND_START_CUTOFFS * cutoff_hz
+    b_id, b_diff = noise_bandwidth_hz(sos, fs), noise_bandwidth_hz(sos, fs, derivative=True)
+    out = {}
+    for a, s0 in zip("xyz", white_density(log.stack(ACC), fs, lo)):
+        out[f"acc_{a}"] = float(np.sqrt(s0 * b_id))
+    sv = white_density(log.stack(VEL), fs, lo)
+    for a, s0 in zip("xyz", (0.5 * (sv[0] + sv[1]),) * 2 + (sv[2],)):
+        out[f"kin_{a}"] = float(np.sqrt(s0 * b_diff))
+    if has_pos:
+        for i, s0 in enumerate(white_density(log.stack(SERVO_POS), fs, lo)):
+            out[f"servo_{i + 1}"] = float(np.sqrt(s0 * b_id))
+    if rpm is not None:
+        out["rpm"] = float(np.sqrt(white_density(rpm, fs, lo)[0] * b_id))
+    return out
+
+
+def bridge_missing(log: FlightLog, max_bridge_s: float) -> tuple[FlightLog, int, np.ndarray]:
+    """The log with every missing (NaN) sample of a channel bridged -- linear in time, commands
+    held (zero-order, as a servo holds its last command) -- so one bad row does not blank the
+    zero-phase filter's whole span; returns (log, samples bridged, mask of samples in bridges
+    longer than ``max_bridge_s``, to be left out). A channel with nothing to bridge from is refused."""
+    t = log.t_s
+    chans, count, long_gap = {}, 0, np.zeros(t.size, dtype=bool)
+    for name, v in log.channels.items():
+        bad = ~np.isfinite(v)
+        if not bad.any():
+            chans[name] = v
+            continue
+        if bad.all():
+            raise ZgtoolError(f"{log.source}: field '{name}': no finite sample")
+        count = max(count, int(bad.sum()))
+        good = np.flatnonzero(~bad)
+        if name in SERVO_CMD:
+            held = good[np.clip(np.searchsorted(good, np.arange(t.size), side="right") - 1, 0, None)]
+            chans[name] = v[held]
+        else:
+            chans[name] = np.interp(t, t[good], v[good])
+        long_gap |= _long_runs(bad, t, max_bridge_s)
+    if not count:
+        return log, 0, long_gap
+    return FlightLog(t, chans, log.mode, log.source, log.meta), count, long_gap
+
+
+def _long_runs(bad: np.ndarray, t: np.ndarray, max_s: float) -> np.ndarray:
+    """Mask of the runs of ``bad`` longer than ``max_s``."""
+    labels, n = ndimage.label(bad)
+    out = np.zeros(bad.size, dtype=bool)
+    for k, sl in enumerate(ndimage.find_objects(labels), 1):
+        a, b = sl[0].start, sl[0].stop
+        if t[min(b, t.size - 1)] - t[max(a - 1, 0)] > max_s:
+            out[a:b] = True
+    return out
 
 
 def _erode(mask: np.ndarray, margin_samples: float) -> np.ndarray:
@@ -316,14 +397,15 @@ class ReplayReport:
     series: dict                  # arrays for the figures: t_s, measured, model per signal
     trajectory: dict              # window ends and velocity errors
     faults: tuple[dict, ...]
-    fault_detector: str           # "ran" or why not
+    fault_detector: str           # over what it ran and which rotor it flagged when, or why it did not run
     source: str
+    bridged_samples: int = 0      # missing samples bridged before filtering (zgtool.diagnose.replay.bridge_missing)
 
     def to_dict(self) -> dict:
         traj = self.trajectory
         err = np.linalg.norm(traj["vel_error_ned_mps"], axis=1) if traj["t_s"].size else np.zeros(0)
         return {"source": self.source, "signals": self.signals, "faults": list(self.faults),
-                "fault_detector": self.fault_detector,
+                "fault_detector": self.fault_detector, "bridged_samples": self.bridged_samples,
                 "trajectory_replay": {"window_s": WINDOW_S, "windows": int(err.size),
                                       "vel_error_rms_mps": float(np.sqrt(np.mean(err ** 2))) if err.size else None,
                                       "vel_error_max_mps": float(err.max()) if err.size else None}}
@@ -355,16 +437,17 @@ def run_fault_detector(log: FlightLog, vehicle) -> tuple[tuple[dict, ...], str]:
     and read-back positions, sample by sample, as the flight computer runs it."""
     if not all(name in log for name in SERVO_POS):
         return (), "not run: the log has no servo_pos_us_* read-back"
-    try:
-        from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
-    except ImportError as exc:   # another module's piece; the replay works without it
-        return (), f"not available: {exc}"
     cmd, pos = log.stack(SERVO_CMD), log.stack(SERVO_POS)
     det = ServoFaultDetector.from_vehicle(vehicle, 1.0 / log.rate_hz, noise_sigma_us(pos),
                                           sample_delay=sample_convention(log, vehicle))
     events = det.run(log.t_s, cmd, pos)
-    return tuple({"rotor": e.rotor, "kind": "servo_fault", "injected_s": None, "detected_s": e.detected_s,
-                  "first_exceed_s": e.first_exceed_s, "peak_residual_us": e.peak_residual_us} for e in events), "ran"
+    faults = tuple({"rotor": e.rotor, "kind": "servo_fault", "injected_s": None, "detected_s": e.detected_s,
+                    "first_exceed_s": e.first_exceed_s, "peak_residual_us": e.peak_residual_us} for e in events)
+    span = f"{log.t_s[0]:.2f}-{log.t_s[-1]:.2f} s, 4 rotors"
+    if not faults:
+        return faults, f"ran over {span}: no rotor flagged"
+    return faults, f"ran over {span}: " + "; ".join(f"rotor {f['rotor']} flagged at {f['detected_s']:.3f} s "
+                                                     f"(first exceeded {f['first_exceed_s']:.3f} s)" for f in faults)
 
 
 def replay_report(log: FlightLog, vehicle) -> ReplayReport:
@@ -387,8 +470,9 @@ def replay_report(log: FlightLog, vehicle) -> ReplayReport:
             meas = data.servo_pos_us[:, i]
             signals[f"servo_{i + 1}"] = _phase_table(meas, meas - model_pos[:, i], mode_full, data.use_full,
                                                      TOLERANCE["servo"])
-    faults, status = run_fault_detector(log, vehicle)
-    return ReplayReport(signals, series, trajectory_replay(data, plant, vehicle), faults, status, str(log.source))
+    faults, status = run_fault_detector(bridge_missing(log, np.inf)[0], vehicle)
+    return ReplayReport(signals, series, trajectory_replay(data, plant, vehicle), faults, status, str(log.source),
+                        data.bridged_samples)
 
 
 def log_geofence(log: FlightLog, vehicle) -> dict:
@@ -407,10 +491,5 @@ def replay_summary(log: FlightLog, vehicle) -> tuple[ReplayReport, dict]:
     report = replay_report(log, vehicle)
     out = {**report.to_dict(), "faults": list(report.faults), "geofence": log_geofence(log, vehicle),
            "exit_status": "replayed", "vehicle": vehicle.source}
-    try:
-        from zgtool.report.scoring import score_log
-    except ImportError:
-        out["microgravity"] = None
-    else:
-        out["microgravity"] = score_log(log, vehicle).to_dict()
+    out["microgravity"] = assess_log(log, vehicle).to_dict()
     return report, out

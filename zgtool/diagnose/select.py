@@ -1,26 +1,36 @@
-"""Fit every candidate effect to the force-replay residual and pick the one the data support.
+"""Fit every candidate effect to the force-replay residual and name the one the data support.
+
+One noise model (``zgtool.diagnose.noise``) weighs every channel in the fit, the score and the gap:
+each residual sample is divided by its sigma (measurement noise and model floor). Nuisances come
+first (``zgtool.diagnose.candidates``): the command skew is fitted on the model as given, and the
+thrust-curve correction is profiled out in closed form inside every evaluation (a ridge whose
+prior is the stand fit's local uncertainty), so every candidate is ranked against the corrected
+baseline and none is credited with what the nuisances explain.
 
 Each candidate's 1-3 parameters are fitted by bounded non-linear least squares (trust-region
-reflective, scipy ``least_squares``) on the residual channels weighted by their noise floors,
-from the best of a few starting points. Candidates are scored with the Bayesian information
-criterion with a Gaussian likelihood whose variance is profiled out per channel (Schwarz 1978;
-Burnham & Anderson, Model Selection and Multimodel Inference, 2nd ed., eq. 6.2:
-BIC = N ln(SSR/N) + k ln N), where N is replaced per channel by the effective sample size of an
-AR(1) series, N_eff = N (1 - rho)/(1 + rho), rho the lag-1 autocorrelation of the residual
-(Wilks, Statistical Methods in the Atmospheric Sciences, 3rd ed., eq. 5.12): the low-passed
-residual samples are far from independent, and counting them as such would make any wiggle
-"significant". The effect named is the candidate with the largest BIC drop against the model
-as given, provided the drop clears ``DETECTION_DELTA_BIC``; otherwise ``"none"``.
+reflective, scipy ``least_squares``) from the best of a few starting points. The score is the
+Bayesian information criterion with the noise model's Gaussian likelihood (Schwarz 1978; Burnham
+& Anderson, Model Selection and Multimodel Inference, 2nd ed., sec. 6.4): the drop
+Delta = chi2_eff(model as given) - chi2_eff(candidate) - k ln N_eff, where chi2_eff counts each
+low-passed sample by the independent fraction of the noise model (2 B / rate; Bendat & Piersol,
+Random Data, 4th ed., eq. 8.52) and N_eff is the effective sample count of the channels the
+candidate can move (the penalty of a sensor effect is paid on the sensor channels, of a servo
+effect on the servo channels).
+
+An effect is named only if (1) its drop clears ``DETECTION_DELTA_BIC`` and (2) it removes at least
+``GAP_MARGIN`` of the physical gap in excess of the noise: the gap over the force and sensor
+channels (``PHYSICAL_KINDS``) with the forces driven by the modelled servo positions (a force
+replay without read-back), g^2 - 1 shrinking to at most (1 - GAP_MARGIN) of itself. A candidate
+that only fits the servo read-back better, or whose fit leaves the forces where they were, is not
+an explanation of the flight. Otherwise ``"none"``, with the best candidate and why.
 
 Several effects are found in turn (forward stepwise selection; Burnham & Anderson sec. 3.4 on
-its limits): the winner, with its fitted parameters, is added to the model (the vehicle's
-``[effects]``), the log is replayed again and the remaining candidates are ranked on the new
-residual; this repeats while the best clears the threshold, at most ``MAX_EFFECTS`` times.
+its limits): the winner is added to the model, the remaining candidates are refitted jointly
+with it (``candidates.joint``), at most ``MAX_EFFECTS`` times.
 
-The gap is shown two ways: the force-replay gap (``gap``, noise-floor units) and the
-trajectory-replay gap: short open-loop simulations re-initialised from the logged state
-(``zgtool.diagnose.replay.trajectory_replay``), RMS of the NED velocity error at the window ends
-(m/s), with the model before and after the found effects.
+The trajectory gap is also shown: short open-loop simulations re-initialised from the logged
+state (``zgtool.diagnose.replay.trajectory_replay``), RMS of the NED velocity error at the window
+ends (m/s), with the model before and after the found effects.
 """
 
 from __future__ import annotations
@@ -34,53 +44,22 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from zgtool.diagnose.candidates import CANDIDATES, Candidate, Context, Prediction, joint
+from zgtool.diagnose.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
+                                        candidates_for, joint)
 from zgtool.diagnose.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
 
-#: BIC drop a candidate must clear to be named. Kass & Raftery (JASA 90(430), 1995, sec. 3.2)
-#: call a drop above 10 "very strong" evidence. Calibrated on simulated flights of the reference
-#: vehicle with no hidden effect (benchmarks/bench_diagnose.py --seeds 6, seeds 100-105): the largest
-#: drop any candidate reached was -0.3 with servo read-back and 20.1 without (the servo model then
-#: carries the force model's floor into the lag/delay fits; 16.9 with the earlier 0.3 m ground
-#: exclusion), so the margin without read-back is thin. The smallest drop of a true effect in the
-#: benchmark is 53 (ground_effect 1.0 in a 0.6 m hover), then 66 (accel_bias 0.25 m/s^2). The
-#: threshold sits between the two, near their geometric mean (sqrt(20 x 53) = 33).
-DETECTION_DELTA_BIC = 35.0
-#: The model's known uncertainty: the equation-error RMS per channel on simulated flights with
-#: no hidden effect (measured 0.005/0.005/0.023-0.028 m/s^2 accelerometer x/y/z, 0.046-0.062 m/s^2
-#: kinematic, two seeds), rounded up; servo: the model's position error with the read-back noise
-#: averaged out. Its worst case for a parameter -- an error of that RMS shaped like the
-#: parameter's own signature -- is added to the parameter's interval, on top of the noise.
-MODEL_FLOOR = {"acc": 0.03, "kin": 0.07, "servo": 0.05}
+#: Information a candidate must add to be named (BIC drop, in the noise model's units). Kass &
+#: Raftery (JASA 90(430), 1995, sec. 3.2) call a drop above 10 "very strong" evidence; model-form
+#: error the noise model does not cover makes clean flights reach more, so the threshold is set
+#: from flights with nuisances perturbed (benchmarks/diagnose_calibration.py).
+DETECTION_DELTA_BIC = 30.0
+#: The share of the physical gap's excess over the noise (g^2 - 1) a named effect must remove.
+GAP_MARGIN = 0.3
 #: Effects found in turn at most (each one re-runs the whole ranking).
 MAX_EFFECTS = 3
 #: Confidence level of the parameter intervals: +-1.96 sigma, normal approximation.
 Z95 = 1.959964
-
-
-def residuals(ctx: Context, pred: Prediction) -> dict[str, np.ndarray]:
-    """Measured minus model, per channel, on the samples the comparison uses."""
-    d = ctx.data
-    out = {}
-    for i, a in enumerate("xyz"):
-        out[f"acc_{a}"] = (d.acc_meas[:, i] - pred.acc[:, i])[d.use]
-        out[f"kin_{a}"] = (d.kin_sf[:, i] - pred.kin[:, i])[d.use]
-    if pred.servo is not None:
-        for i in range(4):
-            out[f"servo_{i + 1}"] = (d.servo_pos_us[:, i] - pred.servo[:, i])[d.use_full]
-    return out
-
-
-def noise_floor(res: dict[str, np.ndarray]) -> dict[str, float]:
-    """Noise level of each channel from its sample-to-sample differences: slow systematic
-    disagreement cancels there, noise does not. MAD-based (median |diff| / 0.6745 / sqrt 2;
-    Hampel 1974 for the MAD's consistency constant), so a few transients do not inflate it."""
-    out = {}
-    for name, r in res.items():
-        s = float(np.median(np.abs(np.diff(r)))) / (0.6745 * math.sqrt(2.0))
-        out[name] = max(s, 1e-9)
-    return out
 
 
 def lag1(r: np.ndarray) -> float:
@@ -90,15 +69,37 @@ def lag1(r: np.ndarray) -> float:
 
 
 def effective_n(r: np.ndarray) -> float:
-    """N_eff = N (1 - rho)/(1 + rho) (Wilks eq. 5.12), rho clipped to [0, 0.99]."""
+    """N_eff = N (1 - rho)/(1 + rho) of an AR(1) series (Wilks, Statistical Methods in the
+    Atmospheric Sciences, 3rd ed., eq. 5.12), rho clipped to [0, 0.99]."""
     rho = min(max(lag1(r), 0.0), 0.99)
     return r.size * (1.0 - rho) / (1.0 + rho)
 
 
-def gap(res: dict[str, np.ndarray], floor: dict[str, float]) -> float:
-    """Model-data gap: RMS over channels of the residual RMS in units of its noise floor
-    (about 1 for a model that explains everything but the noise)."""
-    return float(math.sqrt(np.mean([np.mean(r * r) / floor[n] ** 2 for n, r in res.items()])))
+def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.ndarray, dict, np.ndarray]:
+    """(least-squares vector, channel -> normalised residual, thrust-correction coefficients):
+    each channel divided by its sigma, the thrust-curve correction profiled out of acc_z (ridge:
+    minimises sum r^2 + |c|^2 / f, f the independent fraction, so that the prior counts against
+    the effective samples), its coefficients appended as prior residuals."""
+    f = ctx.data.independent
+    out = {n: r / ctx.sigma[n] for n, r in res.items() if kinds is None or n.split("_")[0] in kinds}
+    coef = np.zeros(ctx.thrust_basis.shape[1])
+    if "acc_z" in out:
+        bw = ctx.thrust_basis / ctx.sigma["acc_z"][:, None]
+        coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ out["acc_z"])
+        out["acc_z"] = out["acc_z"] - bw @ coef
+    vec = np.concatenate([*out.values(), coef / math.sqrt(f)])
+    return vec, out, coef
+
+
+def chi2_eff(ctx: Context, vec: np.ndarray) -> float:
+    """The score's currency: independent-sample-weighted chi^2 (prior terms included)."""
+    return ctx.data.independent * float(vec @ vec)
+
+
+def physical_gap(ctx: Context, pred: Prediction) -> float:
+    """RMS over the force and sensor channels of the residual in noise-model units (1 = noise only)."""
+    _, out, _ = weighted(ctx, ctx.residuals(pred), PHYSICAL_KINDS)
+    return float(math.sqrt(np.mean([np.mean(r * r) for r in out.values()])))
 
 
 def rms(res: dict[str, np.ndarray]) -> dict[str, float]:
@@ -111,100 +112,78 @@ class CandidateFit:
     theta: np.ndarray
     sigma: np.ndarray
     res: dict[str, np.ndarray]
-    cost: float
+    chi2: float
     k: int
-    units: tuple[str, ...]
-    names: tuple[str, ...]
+    params: tuple[Parameter, ...]
+    moved: tuple[str, ...]          # channels the candidate can move
+    coef: np.ndarray                # thrust-curve correction coefficients (nuisance)
     delta_bic: float = 0.0
-    bic: float = 0.0
+    gap_after: float | None = None
+    named: bool = False
+    why: str = ""
 
-    bounds: tuple[tuple[float, float], ...] = ()
-
-    def parameters(self) -> dict:
+    def parameters(self, nuisances: bool = False) -> dict:
         """Value, unit and 95 % interval (clipped to the physical bounds; the whole bound range
         when the data do not constrain the parameter at all)."""
         out = {}
-        for n, v, s, u, (lo, hi) in zip(self.names, self.theta, self.sigma, self.units, self.bounds):
-            a, b = (lo, hi) if not np.isfinite(s) else (max(lo, v - Z95 * s), min(hi, v + Z95 * s))
-            out[n] = {"value": float(v), "unit": u, "interval": [float(a), float(b)],
-                      "std": float(s) if np.isfinite(s) else None, "identified": bool(np.isfinite(s))}
+        for p, v, s in zip(self.params, self.theta, self.sigma):
+            if (p.name == SKEW) != nuisances:
+                continue
+            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, v - Z95 * s), min(p.hi, v + Z95 * s))
+            out[p.name] = {"value": float(v), "unit": p.unit, "interval": [float(a), float(b)],
+                           "std": float(s) if np.isfinite(s) else None, "identified": bool(np.isfinite(s))}
         return out
 
 
-def _weighted(ctx, cand, floor, lo, span):
+def _objective(ctx: Context, cand: Candidate, lo, span):
     def fun(z):
-        res = residuals(ctx, cand.predict(ctx, lo + span * z))
-        return np.concatenate([res[n] / floor[n] for n in floor if n in res])
+        return weighted(ctx, ctx.residuals(cand.predict(ctx, lo + span * z)))[0]
     return fun
 
 
-def _systematic(jac: np.ndarray, res: dict[str, np.ndarray], floor: dict[str, float]) -> np.ndarray:
-    """Parameter shift (normalised units) that a MODEL_FLOOR-sized error shaped like each
-    parameter's own column of J causes, per channel, added in quadrature over channels and
-    parameters (linearised least squares: delta = J^+ e)."""
-    total = np.zeros(jac.shape[1])
-    row = 0
-    for name in (n for n in floor if n in res):
-        rows = slice(row, row + res[name].size)
-        row += res[name].size
-        for j in range(jac.shape[1]):
-            col = jac[rows, j]
-            size = float(np.sqrt(np.mean(col * col)))
-            if size == 0.0:
-                continue
-            e = np.zeros(jac.shape[0])
-            e[rows] = col / size * MODEL_FLOOR[name.split("_")[0]] / floor[name]
-            total += np.linalg.lstsq(jac, e, rcond=None)[0] ** 2
-    return np.sqrt(total)
+def _moved(ctx: Context, cand: Candidate, theta, res: dict[str, np.ndarray]) -> tuple[str, ...]:
+    """Channels whose prediction the candidate changes: those its parameters move at all."""
+    base = ctx.residuals(ctx.base)
+    return tuple(n for n in res if np.max(np.abs(res[n] - base[n])) > 1e-9 * (1.0 + np.max(np.abs(base[n]))))
 
 
-def fit_candidate(ctx: Context, cand: Candidate, floor: dict[str, float]) -> CandidateFit:
+def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     """Least-squares fit of one candidate's parameters (normalised to [0, 1] inside the bounds)."""
     lo = np.array([p.lo for p in cand.parameters])
     span = np.array([p.hi - p.lo for p in cand.parameters])
-    fun = _weighted(ctx, cand, floor, lo, span)
+    fun = _objective(ctx, cand, lo, span)
     starts = [np.clip((np.array(g) - lo) / span, 0.0, 1.0) for g in itertools.product(*(p.grid for p in cand.parameters))]
     z0 = min(starts, key=lambda z: float(np.sum(fun(z) ** 2)))
     sol = least_squares(fun, z0, bounds=(0.0, 1.0), diff_step=1e-4, max_nfev=1 if cand.linear else 40,
                         method="trf", x_scale=1.0)
     if cand.linear:   # affine prediction: one Gauss-Newton step from any point is the optimum
         step = np.linalg.lstsq(sol.jac, -sol.fun, rcond=None)[0]
-        z = np.clip(z0 + step, 0.0, 1.0)
-        sol = least_squares(fun, z, bounds=(0.0, 1.0), diff_step=1e-4, max_nfev=1)
+        sol = least_squares(fun, np.clip(z0 + step, 0.0, 1.0), bounds=(0.0, 1.0), diff_step=1e-4, max_nfev=1)
     theta = lo + span * sol.x
-    res = residuals(ctx, cand.predict(ctx, theta))
-    m = sol.fun.size
-    k = len(cand.parameters)
-    n_eff = sum(effective_n(res[n]) for n in res)
-    # Gauss-Newton covariance, residual variance from the fit, inflated by N / N_eff for the
-    # correlated samples (the same AR(1) argument as the score).
-    s2 = float(sol.fun @ sol.fun) / max(m - k, 1) * (m / max(n_eff, 1.0))
-    cov = np.linalg.pinv(sol.jac.T @ sol.jac) * s2
-    sigma2 = np.clip(np.diag(cov), 0.0, None) + _systematic(sol.jac, res, floor) ** 2
-    sigma = np.sqrt(sigma2) * span
+    res = ctx.residuals(cand.predict(ctx, theta))
+    vec, _, coef = weighted(ctx, res)
+    chi2 = chi2_eff(ctx, vec)
+    k = sum(p.name != SKEW for p in cand.parameters)
+    n_eff = ctx.data.independent * sum(r.size for r in res.values())
+    # Fisher information f J^T J (normalised units), inflated by the reduced chi^2 when the fit
+    # leaves more than the noise model allows (model-form error widens the interval, never narrows).
+    inflate = max(1.0, chi2 / max(n_eff - len(theta), 1.0))
+    cov = np.linalg.pinv(sol.jac.T @ sol.jac) / ctx.data.independent * inflate
+    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * span
     # A parameter the residual does not move at all (e.g. the vortex-ring loss in a flight that
     # never descends near v_h under thrust) is unidentified, not known exactly.
     col = np.linalg.norm(sol.jac, axis=0)
     sigma[col <= 1e-9 * max(float(col.max()), 1e-300)] = np.inf
-    return CandidateFit(cand.name, theta, sigma, res, float(sol.fun @ sol.fun), k,
-                        tuple(p.unit for p in cand.parameters), tuple(p.name for p in cand.parameters),
-                        bounds=tuple((p.lo, p.hi) for p in cand.parameters))
+    return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), coef)
 
 
-def score(fits: list[CandidateFit], base: dict[str, np.ndarray], base_k: int = 0) -> None:
-    """BIC per candidate with per-channel N_eff from the best-fitting candidate's residuals;
-    ``base_k`` parameters are already in the model the drop is measured against."""
-    best = min(fits, key=lambda f: f.cost)
-    n_eff = {n: effective_n(r) for n, r in best.res.items()}
-    total = sum(n_eff.values())
-
-    def bic(res, k):
-        return sum(n_eff[n] * math.log(max(float(np.mean(r * r)), 1e-300)) for n, r in res.items()) + k * math.log(total)
-
-    b0 = bic(base, base_k)
+def score(ctx: Context, fits: list[CandidateFit], base_chi2: float, base_k: int = 0) -> None:
+    """BIC drop of each candidate against the model as given (``base_k`` parameters already in
+    it), the penalty counted on the effective samples of the channels the candidate moves."""
+    n = int(ctx.data.use.sum())
     for f in fits:
-        f.bic = bic(f.res, f.k)
-        f.delta_bic = b0 - f.bic
+        n_eff = max(ctx.data.independent * n * max(len(f.moved), 1), 2.0)
+        f.delta_bic = base_chi2 - f.chi2 - (f.k - base_k) * math.log(n_eff)
 
 
 @dataclass(frozen=True)
@@ -217,8 +196,8 @@ class DiagnoseResult:
     threshold_delta_bic: float
     rms_before: dict
     rms_after: dict
-    noise_floor: dict
-    disagreement: dict          # phase -> channel -> residual RMS / noise floor, model as given
+    noise_floor: dict           # channel -> median sigma of the noise model
+    disagreement: dict          # phase -> channel -> residual RMS in noise-model units, model as given
     fit_log: str
     gap_log: str
     held_out: bool = False      # gap measured on a second log, not the one fitted
@@ -235,8 +214,10 @@ class DiagnoseResult:
                 "gap_after": self.gap_after, "ranking": list(self.ranking), "effects": list(self.effects),
                 "steps": list(self.steps),
                 "stopped": self.stopped, "threshold_delta_bic": self.threshold_delta_bic, "gap_definition":
-                    "RMS over channels of residual RMS / channel noise floor (1 = noise only); gap_after "
-                    "with every effect in 'effects' added to the model",
+                    "physical gap: RMS over the force and sensor channels (accelerometer, accelerometer minus "
+                    "kinematics, rotor speed) of the residual in noise-model units (measurement noise and model "
+                    "floor; 1 = noise only), forces driven by the modelled servo positions, thrust-curve "
+                    "correction profiled out; gap_after with every effect in 'effects' added to the model",
                 "gap_before_trajectory": self.gap_before_trajectory,
                 "gap_after_trajectory": self.gap_after_trajectory,
                 "gap_trajectory_definition": f"RMS over open-loop windows ({WINDOW_S:g} s, each re-initialised "
@@ -260,6 +241,7 @@ def with_effect(vehicle, name: str, values: dict):
     """The vehicle with one more effect in its [effects]. Every candidate sets its effect's
     parameters outright, except accel_bias, which is fitted on top of the model's bias."""
     effects = {k: dict(v) for k, v in vehicle.effects.items()}
+    values = {k: v for k, v in values.items() if k != SKEW}
     if name == "accel_bias":
         old = effects.get(name, {})
         values = {k: float(old.get(k, 0.0)) + float(v) for k, v in values.items()}
@@ -274,21 +256,22 @@ def trajectory_gap(data, vehicle) -> float | None:
     return float(np.sqrt(np.mean(np.sum(err * err, axis=1)))) if err.size else None
 
 
-def disagreement(ctx: Context, base: dict[str, np.ndarray], floor: dict[str, float]) -> dict:
-    """Where the model as given disagrees: residual RMS / noise floor per phase and channel."""
-    d = ctx.data
-    modes = {"dec": d.mode[d.use], "full": None}
-    out = {}
-    for phase in dict.fromkeys(modes["dec"]):
-        row = {}
-        for n, r in base.items():
-            if n.startswith("servo"):
-                continue
-            sel = modes["dec"] == phase
-            if sel.sum() >= 3:
-                row[n] = float(np.sqrt(np.mean(r[sel] ** 2)) / floor[n])
-        out[str(phase) or "all"] = row
-    return out
+def disagreement(ctx: Context, base: dict[str, np.ndarray]) -> dict:
+    """Where the model as given disagrees: RMS of the residual in noise-model units, per phase
+    and physical channel (thrust-curve correction profiled out)."""
+    _, out, _ = weighted(ctx, base, PHYSICAL_KINDS)
+    mode = ctx.data.mode[ctx.data.use]
+    table = {}
+    for phase in dict.fromkeys(mode):
+        sel = mode == phase
+        if sel.sum() >= 3:
+            table[str(phase) or "all"] = {n: float(np.sqrt(np.mean(r[sel] ** 2))) for n, r in out.items()}
+    return table
+
+
+def _skew_only(dt_s: float) -> Candidate:
+    return Candidate("command_skew", (Parameter(SKEW, -dt_s, dt_s, (-0.5 * dt_s, 0.0, 0.5 * dt_s)),),
+                     lambda th: {"servo": {"skew": float(th[0])}})
 
 
 class Diagnoser:
@@ -297,67 +280,95 @@ class Diagnoser:
     Fitted on the first log; with more logs the gap before/after is measured on the second
     (held out), with the parameters fixed. Effects are found in turn (module docstring)."""
 
-    def __init__(self, vehicle, threshold_delta_bic: float = DETECTION_DELTA_BIC, candidates=CANDIDATES,
-                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS):
+    def __init__(self, vehicle, threshold_delta_bic: float = DETECTION_DELTA_BIC, candidates=None,
+                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS, gap_margin: float = GAP_MARGIN):
         self.vehicle = vehicle
         self.threshold = threshold_delta_bic
-        self.candidates = tuple(candidates)
+        self.names = None if candidates is None else tuple(c if isinstance(c, str) else c.name for c in candidates)
         self.cutoff_hz = cutoff_hz
         self.max_effects = max_effects
+        self.gap_margin = gap_margin
 
-    def _rank(self, ctx: Context, found, floor, base, base_k) -> list[CandidateFit]:
-        taken = {c.name for c, _ in found}
-        fits = [fit_candidate(ctx, joint(found, c), floor) for c in self.candidates if c.name not in taken]
-        if fits:
-            score(fits, base, base_k)
-        return sorted(fits, key=lambda f: -f.delta_bic)
+    def context(self, log) -> tuple[Context, dict]:
+        """The log prepared, its command skew fitted on the model as given (the first nuisance)."""
+        data = prepare(log, self.vehicle, cutoff_hz=self.cutoff_hz)
+        first = Context(data, self.vehicle)
+        skew = fit_candidate(first, _skew_only(first.dt_s))
+        ctx = Context(data, self.vehicle, skew_s=float(skew.theta[0]))
+        return ctx, {SKEW: float(skew.theta[0]), "bridged_samples": data.bridged_samples,
+                     "used_samples": int(data.use.sum()), "independent_fraction": data.independent}
 
-    def _search(self, ctx: Context, floor, base) -> tuple[list, list, dict]:
+    def _library(self, ctx: Context) -> tuple[Candidate, ...]:
+        lib = candidates_for(ctx.dt_s)
+        return lib if self.names is None else tuple(c for c in lib if c.name in self.names)
+
+    def _judge(self, ctx: Context, found, fits, base_gap: float) -> CandidateFit | None:
+        """The first candidate (best drop first) that clears the threshold and removes the stated
+        share of the physical gap's excess; each candidate tried is told why it was not named."""
+        excess = base_gap ** 2 - 1.0
+        for f in fits[:3]:
+            if f.delta_bic <= self.threshold:
+                f.why = f"BIC drop {f.delta_bic:.1f} does not clear {self.threshold:g}"
+                return None
+            cand = joint(found, next(c for c in self._library(ctx) if c.name == f.name))
+            f.gap_after = physical_gap(ctx, cand.predict(ctx, f.theta, physical=True))
+            removed = (base_gap ** 2 - f.gap_after ** 2) / excess if excess > 0 else 0.0
+            if removed >= self.gap_margin:
+                f.named, f.why = True, f"BIC drop {f.delta_bic:.1f}; removes {removed:.0%} of the gap's excess"
+                return f
+            f.why = (f"physical gap {base_gap:.3g} -> {f.gap_after:.3g} removes {removed:.0%} of its excess over "
+                     f"the noise; needs {self.gap_margin:.0%}")
+        return None
+
+    def _search(self, ctx: Context) -> tuple[list, list, dict]:
         """Effects in turn: each round refits the found ones together with every remaining
-        candidate (``candidates.joint``) and keeps the best if it clears the threshold."""
+        candidate (``candidates.joint``) and keeps the first that passes ``_judge``."""
         found, rounds, k = [], [], 0
+        base_chi2 = chi2_eff(ctx, weighted(ctx, ctx.residuals(ctx.base))[0])
+        base_gap = physical_gap(ctx, ctx.predict_spec({}, physical=True))
         while len(found) < self.max_effects:
-            fits = self._rank(ctx, found, floor, base, k)
+            taken = {c.name for c, _ in found}
+            fits = [fit_candidate(ctx, joint(found, c)) for c in self._library(ctx) if c.name not in taken]
             if not fits:
                 return found, rounds, {"reason": "no candidates left"}
+            score(ctx, fits, base_chi2, k)
+            fits.sort(key=lambda f: -f.delta_bic)
             rounds.append(fits)
-            best = fits[0]
-            if best.delta_bic <= self.threshold:
-                return found, rounds, {"reason": "best remaining candidate below threshold", "effect": best.name,
-                                       "delta_bic": best.delta_bic}
-            cand = next(c for c in self.candidates if c.name == best.name)
+            best = self._judge(ctx, found, fits, base_gap)
+            if best is None:
+                return found, rounds, {"reason": "no remaining candidate both clears the threshold and shrinks the "
+                                                 "physical gap", "effect": fits[0].name,
+                                       "delta_bic": fits[0].delta_bic, "why": fits[0].why}
+            cand = next(c for c in self._library(ctx) if c.name == best.name)
             found = _with_theta([c for c, _ in found] + [cand], best.theta)
-            base, k = best.res, best.k
+            base_chi2, k, base_gap = best.chi2, best.k, best.gap_after
         return found, rounds, {"reason": "cap", "max_effects": self.max_effects}
 
-    def _steps(self, found, rounds, gap_ctx: Context, g_base, g_floor) -> tuple[list, dict, object]:
-        """Per round: the gaps (force replay, trajectory replay) on the gap log with the effects
-        found so far, as that round's joint fit has them; the last model's residual and vehicle."""
-        steps, g_after, veh = [], g_base, self.vehicle
+    def _steps(self, found, rounds, gap_ctx: Context) -> tuple[list, Prediction, object]:
+        """Per round: the gaps (physical force replay, trajectory replay) on the gap log with the
+        effects found so far, as that round's joint fit has them; the last prediction and vehicle."""
+        steps, pred, veh = [], gap_ctx.predict_spec({}, physical=True), self.vehicle
         for i, fit in enumerate(r[0] for r in rounds[:len(found)]):
             sub = _with_theta([c for c, _ in found[:i + 1]], fit.theta)
-            g_after = residuals(gap_ctx, joint(sub[:-1], sub[-1][0]).predict(gap_ctx, fit.theta))
+            pred = joint(sub[:-1], sub[-1][0]).predict(gap_ctx, fit.theta, physical=True)
             veh = self.vehicle
             for c, th in sub:
-                veh = with_effect(veh, c.name, {p.name: float(v) for p, v in zip(c.parameters, th)})
+                veh = with_effect(veh, c.name, {p.name: float(v) for p, v in zip(c.parameters, th) if p.name != SKEW})
             steps.append({"step": i + 1, "effect": fit.name, "score": fit.delta_bic, "delta_bic": fit.delta_bic,
-                          "parameters": _split(fit.parameters(), sub), "gap_after": gap(g_after, g_floor),
-                          "gap_after_trajectory": trajectory_gap(gap_ctx.data, veh), "rms_after": rms(g_after)})
-        return steps, g_after, veh
+                          "parameters": _split(fit.parameters(), sub), "gap_after": physical_gap(gap_ctx, pred),
+                          "gap_after_trajectory": trajectory_gap(gap_ctx.data, veh),
+                          "rms_after": rms(gap_ctx.residuals(pred)), "why": fit.why})
+        return steps, pred, veh
 
     def fit(self, logs) -> "Diagnoser":
         logs = list(logs)
         if not logs:
             raise ZgtoolError("diagnose: needs at least one log")
         held_out = len(logs) > 1
-        ctx = Context(prepare(logs[0], self.vehicle, cutoff_hz=self.cutoff_hz), self.vehicle)
-        base = residuals(ctx, ctx.base)
-        floor = noise_floor(base)
-        gap_ctx = Context(prepare(logs[1], self.vehicle, cutoff_hz=self.cutoff_hz), self.vehicle) if held_out else ctx
-        g_base = residuals(gap_ctx, gap_ctx.base)
-        g_floor = noise_floor(g_base) if held_out else floor
-        found, rounds, stopped = self._search(ctx, floor, base)
-        steps, g_after, veh = self._steps(found, rounds, gap_ctx, g_base, g_floor)
+        ctx, nuisances = self.context(logs[0])
+        gap_ctx = self.context(logs[1])[0] if held_out else ctx
+        found, rounds, stopped = self._search(ctx)
+        steps, pred_after, veh = self._steps(found, rounds, gap_ctx)
         final = rounds[len(found) - 1][0] if found else None
         # the effects as the last joint fit has them (every one refitted with all the others)
         effects = tuple({"effect": c.name, "parameters": _split(final.parameters(), found)[c.name],
@@ -365,23 +376,31 @@ class Diagnoser:
                          "score": steps[i]["score"], "gap_after": steps[i]["gap_after"],
                          "gap_after_trajectory": steps[i]["gap_after_trajectory"]}
                         for i, (c, _) in enumerate(found))
+        if final is not None:
+            nuisances[SKEW] = final.parameters(nuisances=True).get(SKEW, {}).get("value", nuisances[SKEW])
+        nuisances["thrust_correction_coefficients"] = (final or rounds[0][0]).coef.tolist() if rounds else []
         self.fits_, self.rounds_, self.vehicle_ = rounds[0], rounds, veh
-        ranking = tuple({"effect": f.name, "score": f.delta_bic, "delta_bic": f.delta_bic, "bic": f.bic,
-                         "parameters": f.parameters(), "clears_threshold": f.delta_bic > self.threshold}
-                        for f in rounds[0])
+        ranking = tuple({"effect": f.name, "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
+                         "parameters": f.parameters(), "clears_threshold": f.delta_bic > self.threshold,
+                         "gap_after": f.gap_after, "named": f.named, "why": f.why,
+                         "channels_moved": list(f.moved)} for f in rounds[0])
+        pred_before = gap_ctx.predict_spec({}, physical=True)
+        g_base, g_after = gap_ctx.residuals(pred_before), gap_ctx.residuals(pred_after)
         traj_before = trajectory_gap(gap_ctx.data, self.vehicle)
         self.result_ = DiagnoseResult(
             effect=effects[0]["effect"] if effects else "none",
             parameters=effects[0]["parameters"] if effects else {},
-            gap_before=gap(g_base, g_floor), gap_after=gap(g_after, g_floor), ranking=ranking,
-            threshold_delta_bic=self.threshold, rms_before=rms(g_base), rms_after=rms(g_after),
-            noise_floor=g_floor, disagreement=disagreement(ctx, base, floor),
+            gap_before=physical_gap(gap_ctx, pred_before), gap_after=physical_gap(gap_ctx, pred_after),
+            ranking=ranking, threshold_delta_bic=self.threshold, rms_before=rms(g_base), rms_after=rms(g_after),
+            noise_floor={n: float(np.median(s)) for n, s in gap_ctx.sigma.items()},
+            disagreement=disagreement(ctx, ctx.residuals(ctx.base)),
             fit_log=str(logs[0].source), gap_log=str(logs[min(1, len(logs) - 1)].source), held_out=held_out,
             effects=effects, steps=tuple(steps), stopped=stopped, gap_before_trajectory=traj_before,
             gap_after_trajectory=steps[-1]["gap_after_trajectory"] if steps else traj_before,
+            extra={"nuisances": nuisances, "gap_margin": self.gap_margin},
             series={"t_s": gap_ctx.data.t_s[gap_ctx.data.use],
-                    "before": {n: r for n, r in g_base.items() if not n.startswith("servo")},
-                    "after": {n: r for n, r in g_after.items() if not n.startswith("servo")}})
+                    "before": {n: r for n, r in g_base.items() if n.split("_")[0] in PHYSICAL_KINDS},
+                    "after": {n: r for n, r in g_after.items() if n.split("_")[0] in PHYSICAL_KINDS}})
         self.effect_ = self.result_.effect
         self.parameters_ = self.result_.parameters
         self.effects_ = self.result_.effects_table()
@@ -396,7 +415,7 @@ def _with_theta(cands, theta) -> list:
 
 def _split(params: dict, found) -> dict:
     """A joint fit's parameter dict, per effect."""
-    return {c.name: {p.name: params[p.name] for p in c.parameters} for c, _ in found}
+    return {c.name: {p.name: params[p.name] for p in c.parameters if p.name in params} for c, _ in found}
 
 
 def diagnose_paths(vehicle, paths, threshold_delta_bic: float = DETECTION_DELTA_BIC) -> DiagnoseResult:
