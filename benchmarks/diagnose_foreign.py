@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from zgtool.diagnose.select import diagnose_paths
+from zgtool.diagnosis.select import diagnose_paths
 from zgtool.vehicle import load_vehicle
 
 

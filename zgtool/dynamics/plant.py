@@ -15,6 +15,10 @@ Equations: the seed's body-axis Newton-Euler equations (Eqs. "linkin", "angkin")
 w q + g_x + F_x/m etc. with gravity g_b = R(q)^T [0, 0, g0] (equal to the seed's -g sin(theta),
 g sin(phi) cos(theta), g cos(phi) cos(theta)); p_dot = q r (Iyy - Izz)/Ixx + M_x/Ixx etc.;
 quaternion kinematics and flat-Earth position p_dot = R(q) v_b (seed "Physical modeling").
+The actuator states follow the first-order lag x_dot = (target - x) / tau of the servo model,
+``zgtool.models.servo`` (there discretised exactly, ``lag_step``), here integrated with the rigid
+body by the same Runge-Kutta step; the target is that model's play output, ``play_step``, applied
+by the simulator's servo chain (``zgtool.sim.actuators.ServoChain``).
 
 The physics is written once, as numba kernels over float arrays (``_*_k``); the Python functions
 below (``derivative``, ``forces_moments``, ``specific_force``, ``curve_lookup``) are thin
@@ -31,7 +35,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from zgtool.atmosphere import isa_density, isa_density_k
+from zgtool.atmosphere import isa_density, isa_formula
 from zgtool.constants import G0
 
 N_STATE = 18
@@ -122,7 +126,8 @@ _P_INFLOW, _P_VRS, _P_VH, _P_GROUND = (_LAYOUT[k] for k in ("inflow_slope_n_per_
 _P_DROOP, _P_GK, _P_GC = (_LAYOUT[k] for k in ("droop_per_j", "ground_k_n_per_m", "ground_c_n_s_per_m"))
 
 
-air_density_k = isa_density_k
+#: The ISA law (zgtool.atmosphere.isa_formula) compiled for the kernels.
+air_density_k = njit(cache=True)(isa_formula)
 
 
 def air_density(altitude_m: float) -> float:

@@ -1,8 +1,8 @@
 """Fit every candidate effect to the force-replay residual and name the one the data support.
 
-One noise model (``zgtool.diagnose.noise``) weighs every channel in the fit, the score and the gap:
+One noise model (``zgtool.diagnosis.noise``) weighs every channel in the fit, the score and the gap:
 each residual sample is divided by its sigma (measurement noise and model floor). Nuisances come
-first (``zgtool.diagnose.candidates``): the command skew is fitted on the model as given, and the
+first (``zgtool.diagnosis.candidates``): the command skew is fitted on the model as given, and the
 thrust-curve correction is profiled out in closed form inside every evaluation (a ridge whose
 prior is the stand fit's local uncertainty), so every candidate is ranked against the corrected
 baseline and none is credited with what the nuisances explain.
@@ -29,7 +29,7 @@ its limits): the winner is added to the model, the remaining candidates are refi
 with it (``candidates.joint``), at most ``MAX_EFFECTS`` times.
 
 The trajectory gap is also shown: short open-loop simulations re-initialised from the logged
-state (``zgtool.diagnose.replay.trajectory_replay``), RMS of the NED velocity error at the window
+state (``zgtool.diagnosis.replay.trajectory_replay``), RMS of the NED velocity error at the window
 ends (m/s), with the model before and after the found effects.
 """
 
@@ -44,9 +44,9 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from zgtool.diagnose.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
+from zgtool.diagnosis.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
                                         candidates_for, joint)
-from zgtool.diagnose.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
+from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
 
 #: Information a candidate must add to be named (BIC drop, in the noise model's units). Kass &

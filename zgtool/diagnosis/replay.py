@@ -16,7 +16,7 @@ Every signal goes through the same zero-phase low-pass (Butterworth run forward 
 Gustafsson, "Determining the initial states in forward-backward filtering", IEEE TSP 44(4), 1996,
 for why the ends must be trimmed) before it is decimated, so both sides of each comparison see the
 same filter. The equation error of a correct model is then noise only; an effect shows as a
-systematic residual with a signature (``zgtool.diagnose.candidates``).
+systematic residual with a signature (``zgtool.diagnosis.candidates``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from zgtool.dynamics.plant import PlantParams, forces_moments
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
-from zgtool.diagnose.noise import HF_BAND_START_CUTOFFS, independent_fraction, noise_bandwidth_hz, white_density
+from zgtool.diagnosis.noise import HF_BAND_START_CUTOFFS, independent_fraction, noise_bandwidth_hz, white_density
 from zgtool.dynamics.model import build_model
 from zgtool.models.servo import simulate_servo
 from zgtool.report.assess import assess_log
@@ -173,7 +173,7 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
 
 def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool) -> dict[str, float]:
     """Measurement noise (1 sigma) of each compared channel after the low-pass, from the white
-    density of its raw signal's high band (zgtool.diagnose.noise). The kinematic channel's source
+    density of its raw signal's high band (zgtool.diagnosis.noise). The kinematic channel's source
     is the velocity (NED; body x, y take the horizontal mean), differentiated."""
     fs = log.rate_hz
     lo = HF_BAND_START_CUTOFFS * cutoff_hz
@@ -399,7 +399,7 @@ class ReplayReport:
     faults: tuple[dict, ...]
     fault_detector: str           # over what it ran and which rotor it flagged when, or why it did not run
     source: str
-    bridged_samples: int = 0      # missing samples bridged before filtering (zgtool.diagnose.replay.bridge_missing)
+    bridged_samples: int = 0      # missing samples bridged before filtering (zgtool.diagnosis.replay.bridge_missing)
 
     def to_dict(self) -> dict:
         traj = self.trajectory

@@ -28,7 +28,7 @@ by switching the effect on in the plant parameters, never by a second copy of th
 
 Nuisances, fitted before any effect and again with every one (``Context``): the skew of the
 commands against the other channels (at most one sample, SPEC 4.1), and a correction of the
-stand's thrust curve within its local uncertainty (``zgtool.diagnose.noise.thrust_uncertainty_n``):
+stand's thrust curve within its local uncertainty (``zgtool.diagnosis.noise.thrust_uncertainty_n``):
 three Legendre terms over the flight's command range, each scaled by that uncertainty, with a unit
 Gaussian prior on their coefficients (a ridge; profiled out in closed form, the correction is linear).
 
@@ -46,8 +46,8 @@ import numpy as np
 from numpy.polynomial import legendre
 
 from zgtool.atmosphere import isa_density
-from zgtool.diagnose.noise import MODEL_TOLERANCE, stand_residuals, thrust_uncertainty_n
-from zgtool.diagnose.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
+from zgtool.diagnosis.noise import MODEL_TOLERANCE, stand_residuals, thrust_uncertainty_n
+from zgtool.diagnosis.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
 from zgtool.dynamics.model import build_model
 
