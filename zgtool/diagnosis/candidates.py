@@ -99,10 +99,13 @@ class Context:
         self._positions = {}
         self.servo_meas = data.lowpass_decimate(data.servo_pos_us) if data.positions_measured else None
         self.base_servo = self.positions({})[0]
-        base = model_output(data, self.plant, positions=None if data.positions_measured else self.base_servo)
+        base = model_output(data, self.plant, positions=None if data.positions_measured else self.base_servo,
+                            angular=False)
         self.base_energy = base.energy_j
         self.base = self._prediction(base.specific_force, base.energy_j, self.plant, self.positions({}), None)
         self.sigma = self._noise_model()
+        # rate of the kinematic specific force: what a skew of the navigation states moves
+        self.kin_rate = np.gradient(data.kin_sf, data.t_s, axis=0)[data.use]
         self.thrust_basis = self._thrust_basis()
 
     # --- prediction -------------------------------------------------------------------------
@@ -137,7 +140,7 @@ class Context:
         pos = self.positions(servo)
         if plant_fields or (modelled and (servo or physical)):
             plant = dataclasses.replace(self.plant, **plant_fields) if plant_fields else self.plant
-            out = model_output(self.data, plant, positions=pos[0] if modelled else None)
+            out = model_output(self.data, plant, positions=pos[0] if modelled else None, angular=False)
             return self._prediction(out.specific_force, out.energy_j, plant, pos, bias)
         return self._prediction(self.base.acc - self.bias, self.base_energy, self.plant, pos, bias)
 
@@ -222,7 +225,9 @@ class Candidate:
     name: str
     parameters: tuple[Parameter, ...]
     spec: Callable[[np.ndarray], dict]     # parameters -> what they switch on (Context.predict_spec)
-    linear: bool = False      # prediction affine in the parameters (closed-form least squares)
+    linear: bool = False      # prediction affine in the parameters (closed-form least squares): the
+    #                           drag terms are (the plant adds them to the force; the energy drawn
+    #                           depends on the rotor torque only), and so is the offset
     nuisances: int = 0        # trailing parameters that are nuisances, not the effect's
 
     def predict(self, ctx: Context, theta, physical: bool = False) -> Prediction:
@@ -277,12 +282,12 @@ def candidates_for(dt_s: float) -> tuple["Candidate", ...]:
     credited with what the logger's sampling did."""
     skew = _skew(dt_s)
     return (
-        Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.0, 0.5, 2.0, 6.0)),
+        Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.5, 3.0)),
                                    Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow),
         Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
-        Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (0.5, 1.0, 2.0, 4.0)),
-                                Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag),
-        Candidate("rotor_speed_droop", (Parameter("fraction_per_kj", 0.0, 0.02, (0.0, 1e-3, 5e-3)),), _droop),
+        Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (1.0,)),
+                                Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag, linear=True),
+        Candidate("rotor_speed_droop", (Parameter("fraction_per_kj", 0.0, 0.02, (0.0, 3e-4, 1e-3, 5e-3)),), _droop),
         Candidate("servo_lag", (Parameter("time_constant_s", 0.002, 0.6, (0.03, 0.075, 0.15, 0.3)), skew), _lag,
                   nuisances=1),
         Candidate("servo_deadband", (Parameter("deadband_us", 0.0, 80.0, (0.0, 5.0, 15.0, 40.0)), skew), _deadband,

@@ -27,7 +27,9 @@ import numpy as np
 from scipy import ndimage, signal
 
 from zgtool.constants import G0
-from zgtool.dynamics.plant import PlantParams, forces_moments
+from numba import njit
+
+from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, PlantParams, _forces_k
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
@@ -289,39 +291,56 @@ class ModelOutput:
     energy_j: np.ndarray         # (n,) shaft energy drawn (J)
 
 
-def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None) -> ModelOutput:
+def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None,
+                 angular: bool = True) -> ModelOutput:
     """The plant's specific force and angular acceleration along the log (equation error's model side).
 
     Evaluated at the full log rate, then low-passed and decimated like the measurements (the
     thrust curve is non-linear: filtering the states first would bias the fast transients).
     Energy is integrated sample by sample with the model's own shaft power (forward Euler).
-    ``positions`` (full rate, us) replace the servo positions of the log."""
-    x = data.x_full[data.model_index].copy()
+    ``positions`` (full rate, us) replace the servo positions of the log; ``angular`` False
+    leaves the angular acceleration out (NaN; diagnose compares forces only)."""
+    x = np.ascontiguousarray(data.x_full[data.model_index])
     if positions is not None:
+        x = x.copy()
         x[:, 13:17] = positions[data.model_index]
+    t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
+    pv, tt, qt = plant.packed
+    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt)
+    dec = data.dec_in_model
+    alpha_dec = data.lowpass_decimate_model(alpha) if angular else np.full((dec.size, 3), np.nan)
+    return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
+
+
+@njit(cache=True)
+def _replay_loads_k(x, t, cd, pv, tt, qt):
+    """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
+    specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
+    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power)."""
     n = x.shape[0]
     sf, alpha = np.empty((n, 3)), np.empty((n, 3))
     thrust, energy = np.empty(n), np.empty(n)
+    r, fm, thrusts, torques = np.empty(9), np.empty(6), np.empty(4), np.empty(4)
+    u = np.zeros(N_INPUT)
+    u[8:12] = 1.0
+    row = np.empty(x.shape[1])
+    m, ixx, iyy, izz = pv[_P_MASS], pv[_P_IXX], pv[_P_IYY], pv[_P_IZZ]
     e = 0.0
-    ixx, iyy, izz, m = plant.ixx, plant.iyy, plant.izz, plant.mass_kg
-    t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
-    rows = x.tolist()
     for k in range(n):
-        row = rows[k]
+        row[:] = x[k]
         row[17] = e
-        u = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, cd[k], 0.0, 0.0, 0.0)
-        (fx, fy, fz), (mx, my, mz), _, thr, power = forces_moments(t[k], row, u, plant)
-        sf[k] = (fx / m, fy / m, fz / m)
-        p, q, r = row[10], row[11], row[12]
-        # Euler's rigid-body equations, as the plant writes them (seed Eq. "angkin").
-        alpha[k] = (q * r * (iyy - izz) / ixx + mx / ixx, p * r * (izz - ixx) / iyy + my / iyy,
-                    p * q * (ixx - iyy) / izz + mz / izz)
-        thrust[k] = thr[0] + thr[1] + thr[2] + thr[3]
+        u[12] = cd[k]
+        power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
+        sf[k, 0], sf[k, 1], sf[k, 2] = fm[0] / m, fm[1] / m, fm[2] / m
+        p, q, rr = row[10], row[11], row[12]
+        alpha[k, 0] = q * rr * (iyy - izz) / ixx + fm[3] / ixx
+        alpha[k, 1] = p * rr * (izz - ixx) / iyy + fm[4] / iyy
+        alpha[k, 2] = p * q * (ixx - iyy) / izz + fm[5] / izz
+        thrust[k] = thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]
         energy[k] = e
         if k + 1 < n:
             e += power * (t[k + 1] - t[k])
-    dec = data.dec_in_model
-    return ModelOutput(data.lowpass_decimate_model(sf), data.lowpass_decimate_model(alpha), thrust[dec], energy[dec])
+    return sf, alpha, thrust, energy
 
 
 def vehicle_plant(vehicle) -> PlantParams:

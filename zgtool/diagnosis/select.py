@@ -18,9 +18,9 @@ candidate can move (the penalty of a sensor effect is paid on the sensor channel
 effect on the servo channels).
 
 An effect is named only if (1) its drop clears ``DETECTION_DELTA_BIC`` and (2) it removes at least
-``GAP_MARGIN`` of the physical gap in excess of the noise: the gap over the force and sensor
-channels (``PHYSICAL_KINDS``) with the forces driven by the modelled servo positions (a force
-replay without read-back), g^2 - 1 shrinking to at most (1 - GAP_MARGIN) of itself. A candidate
+``GAP_MARGIN`` of the squared physical gap: the gap over the force and sensor channels
+(``PHYSICAL_KINDS``) with the forces driven by the modelled servo positions (a force replay
+without read-back), g^2 shrinking to at most (1 - GAP_MARGIN) of itself. A candidate
 that only fits the servo read-back better, or whose fit leaves the forces where they were, is not
 an explanation of the flight. Otherwise ``"none"``, with the best candidate and why.
 
@@ -54,8 +54,10 @@ from zgtool.errors import ZgtoolError
 #: error the noise model does not cover makes clean flights reach more, so the threshold is set
 #: from flights with nuisances perturbed (benchmarks/diagnose_calibration.py).
 DETECTION_DELTA_BIC = 30.0
-#: The share of the physical gap's excess over the noise (g^2 - 1) a named effect must remove.
-GAP_MARGIN = 0.3
+#: The share of the squared physical gap (the mean square of the normalised residual) a named
+#: effect must remove. A quarter: an effect that explains less than that of what the forces and
+#: sensors disagree by is not the explanation of the flight, whatever the servo channels say.
+GAP_MARGIN = 0.25
 #: Effects found in turn at most (each one re-runs the whole ranking).
 MAX_EFFECTS = 3
 #: Confidence level of the parameter intervals: +-1.96 sigma, normal approximation.
@@ -75,11 +77,13 @@ def effective_n(r: np.ndarray) -> float:
     return r.size * (1.0 - rho) / (1.0 + rho)
 
 
-def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.ndarray, dict, np.ndarray]:
-    """(least-squares vector, channel -> normalised residual, thrust-correction coefficients):
-    each channel divided by its sigma, the thrust-curve correction profiled out of acc_z (ridge:
-    minimises sum r^2 + |c|^2 / f, f the independent fraction, so that the prior counts against
-    the effective samples), its coefficients appended as prior residuals."""
+def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.ndarray, dict, dict]:
+    """(least-squares vector, channel -> normalised residual, nuisances profiled out): each
+    channel divided by its sigma; out of acc_z the thrust-curve correction (ridge: minimises
+    sum r^2 + |c|^2 / f, f the independent fraction, so that the prior counts against the
+    effective samples; its coefficients appended as prior residuals); out of the sensor channels
+    the skew of the navigation states against the accelerometer (at most one sample, SPEC 4.1;
+    to first order the kinematic specific force's rate times the skew)."""
     f = ctx.data.independent
     out = {n: r / ctx.sigma[n] for n, r in res.items() if kinds is None or n.split("_")[0] in kinds}
     coef = np.zeros(ctx.thrust_basis.shape[1])
@@ -87,8 +91,16 @@ def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.n
         bw = ctx.thrust_basis / ctx.sigma["acc_z"][:, None]
         coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ out["acc_z"])
         out["acc_z"] = out["acc_z"] - bw @ coef
+    skew = 0.0
+    sens = [f"sens_{a}" for a in "xyz" if f"sens_{a}" in out]
+    if sens:
+        cols = [ctx.kin_rate[:, "xyz".index(n[-1])] / ctx.sigma[n] for n in sens]
+        den = sum(float(c @ c) for c in cols)
+        skew = float(np.clip(sum(float(c @ out[n]) for c, n in zip(cols, sens)) / den, -ctx.dt_s, ctx.dt_s)) if den else 0.0
+        for c, n in zip(cols, sens):
+            out[n] = out[n] - skew * c
     vec = np.concatenate([*out.values(), coef / math.sqrt(f)])
-    return vec, out, coef
+    return vec, out, {"thrust_correction_coefficients": coef.tolist(), "state_skew_s": skew}
 
 
 def chi2_eff(ctx: Context, vec: np.ndarray) -> float:
@@ -116,7 +128,7 @@ class CandidateFit:
     k: int
     params: tuple[Parameter, ...]
     moved: tuple[str, ...]          # channels the candidate can move
-    coef: np.ndarray                # thrust-curve correction coefficients (nuisance)
+    nuisances: dict                 # profiled nuisances (thrust-curve correction, state skew)
     delta_bic: float = 0.0
     gap_after: float | None = None
     named: bool = False
@@ -153,7 +165,9 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     span = np.array([p.hi - p.lo for p in cand.parameters])
     fun = _objective(ctx, cand, lo, span)
     starts = [np.clip((np.array(g) - lo) / span, 0.0, 1.0) for g in itertools.product(*(p.grid for p in cand.parameters))]
-    z0 = min(starts, key=lambda z: float(np.sum(fun(z) ** 2)))
+    # Started off the bounds: the trust region's affine scaling (Coleman & Li, SIAM J. Optim. 6(2),
+    # 1996) takes no step out of a start on a bound.
+    z0 = np.clip(min(starts, key=lambda z: float(np.sum(fun(z) ** 2))), 1e-3, 1.0 - 1e-3)
     sol = least_squares(fun, z0, bounds=(0.0, 1.0), diff_step=1e-4, max_nfev=1 if cand.linear else 40,
                         method="trf", x_scale=1.0)
     if cand.linear:   # affine prediction: one Gauss-Newton step from any point is the optimum
@@ -161,7 +175,7 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
         sol = least_squares(fun, np.clip(z0 + step, 0.0, 1.0), bounds=(0.0, 1.0), diff_step=1e-4, max_nfev=1)
     theta = lo + span * sol.x
     res = ctx.residuals(cand.predict(ctx, theta))
-    vec, _, coef = weighted(ctx, res)
+    vec, _, nuis = weighted(ctx, res)
     chi2 = chi2_eff(ctx, vec)
     k = sum(p.name != SKEW for p in cand.parameters)
     n_eff = ctx.data.independent * sum(r.size for r in res.values())
@@ -174,7 +188,7 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     # never descends near v_h under thrust) is unidentified, not known exactly.
     col = np.linalg.norm(sol.jac, axis=0)
     sigma[col <= 1e-9 * max(float(col.max()), 1e-300)] = np.inf
-    return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), coef)
+    return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis)
 
 
 def score(ctx: Context, fits: list[CandidateFit], base_chi2: float, base_k: int = 0) -> None:
@@ -305,19 +319,18 @@ class Diagnoser:
     def _judge(self, ctx: Context, found, fits, base_gap: float) -> CandidateFit | None:
         """The first candidate (best drop first) that clears the threshold and removes the stated
         share of the physical gap's excess; each candidate tried is told why it was not named."""
-        excess = base_gap ** 2 - 1.0
         for f in fits[:3]:
             if f.delta_bic <= self.threshold:
                 f.why = f"BIC drop {f.delta_bic:.1f} does not clear {self.threshold:g}"
                 return None
             cand = joint(found, next(c for c in self._library(ctx) if c.name == f.name))
             f.gap_after = physical_gap(ctx, cand.predict(ctx, f.theta, physical=True))
-            removed = (base_gap ** 2 - f.gap_after ** 2) / excess if excess > 0 else 0.0
+            removed = 1.0 - (f.gap_after / base_gap) ** 2 if base_gap > 0 else 0.0
             if removed >= self.gap_margin:
-                f.named, f.why = True, f"BIC drop {f.delta_bic:.1f}; removes {removed:.0%} of the gap's excess"
+                f.named, f.why = True, f"BIC drop {f.delta_bic:.1f}; removes {removed:.0%} of the squared physical gap"
                 return f
-            f.why = (f"physical gap {base_gap:.3g} -> {f.gap_after:.3g} removes {removed:.0%} of its excess over "
-                     f"the noise; needs {self.gap_margin:.0%}")
+            f.why = (f"physical gap {base_gap:.3g} -> {f.gap_after:.3g} removes {removed:.0%} of its square; "
+                     f"needs {self.gap_margin:.0%}")
         return None
 
     def _search(self, ctx: Context) -> tuple[list, list, dict]:
@@ -378,7 +391,9 @@ class Diagnoser:
                         for i, (c, _) in enumerate(found))
         if final is not None:
             nuisances[SKEW] = final.parameters(nuisances=True).get(SKEW, {}).get("value", nuisances[SKEW])
-        nuisances["thrust_correction_coefficients"] = (final or rounds[0][0]).coef.tolist() if rounds else []
+        if rounds:
+            nuisances.update(final.nuisances if final is not None else
+                             weighted(ctx, ctx.residuals(ctx.base))[2])
         self.fits_, self.rounds_, self.vehicle_ = rounds[0], rounds, veh
         ranking = tuple({"effect": f.name, "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
                          "parameters": f.parameters(), "clears_threshold": f.delta_bic > self.threshold,

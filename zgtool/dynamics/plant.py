@@ -45,8 +45,9 @@ N_INPUT = 16
 ROTOR_SIGNS = ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0))
 _SX = np.array([s[0] for s in ROTOR_SIGNS])
 _SY = np.array([s[1] for s in ROTOR_SIGNS])
-#: Height of the rotor hubs above the skids (m), for ground effect.
-HUB_HEIGHT_M = 0.3
+#: Height of the rotor plane above the ground at rest (skids on the ground, m), from which the
+#: ground effect's height is measured (SPEC section 3: 0.12 m).
+HUB_HEIGHT_M = 0.12
 #: Rotational damping of the skids on the ground, per unit of the contact damping (m^2).
 SKID_ROTATION_DAMPING_M2 = 0.05
 
