@@ -8,18 +8,20 @@ import json
 import numpy as np
 import pytest
 
-from tests.test_diagnose import CASES, flight, reference
 from zgtool.diagnosis.replay import replay_summary, signal_metrics
+from zgtool.io.flightlog import FlightLog
+
+DRAG = {"body_drag": {"drag_coefficient_factor": 1.6}}
 
 
 @pytest.fixture(scope="module")
-def clean():
-    return replay_summary(flight({}, 2), reference())[1]
+def clean(fly, reference_vehicle):
+    return replay_summary(fly({}, 2)[1], reference_vehicle)[1]
 
 
 @pytest.fixture(scope="module")
-def dragged():
-    return replay_summary(flight(CASES["body_drag"][0], 1), reference())[1]
+def dragged(fly, reference_vehicle):
+    return replay_summary(fly(DRAG, 1)[1], reference_vehicle)[1]
 
 
 def test_signal_metrics_analytic():
@@ -46,8 +48,15 @@ def test_clean_flight_replays_within_noise(clean):
         assert phase in sig["acc_z"]
     tr = clean["trajectory_replay"]
     assert tr["windows"] >= 10 and tr["vel_error_rms_mps"] < 0.5   # 1 s open loop, ~0.02 m/s velocity noise
-    assert clean["fault_detector"] == "ran" and clean["faults"] == []
-    assert clean["exit_status"] == "replayed"
+    assert clean["fault_detector"].startswith("ran over") and "no rotor flagged" in clean["fault_detector"]
+    assert clean["faults"] == []
+    assert clean["exit_status"] == "replayed" and clean["bridged_samples"] == 0
+    # the microgravity score of the flight (zgtool.report.assess): the IMU alone reads about
+    # 1.4e-3 g of noise over a 5 Hz band (SPEC 3), so the best level held for the required time
+    # lies above 1e-3 g, and a working 0-g phase keeps it well under 1e-2 g
+    mg = clean["microgravity"]
+    assert mg is not None and 1e-3 < mg["best_level_g_for_required_s"] < 1e-2, mg
+    assert mg["windows"] and mg["threshold_g"] == 1e-3
     # apex planned 2 m under the 121.92 m ceiling (reference mission); position noise is 0.02 m
     assert 110.0 < clean["geofence"]["max_altitude_m"] < 121.92
 
@@ -60,12 +69,12 @@ def test_missing_drag_shows_in_the_fast_phases(clean, dragged):
     assert dragged["trajectory_replay"]["vel_error_rms_mps"] > 5 * clean["trajectory_replay"]["vel_error_rms_mps"]
 
 
-def test_fault_detector_over_the_log():
+def test_fault_detector_over_the_log(reference_vehicle):
     from zgtool.sim.actuators import FaultSpec
     from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig, simulate_mission
 
-    veh = reference()
+    veh = reference_vehicle
     out = simulate_mission(veh, resolve_gains(veh), SimConfig(faults=(FaultSpec(2, "stuck", 12.0),)),
                            np.random.default_rng(5))
     summary = replay_summary(out.log, veh)[1]
@@ -73,17 +82,48 @@ def test_fault_detector_over_the_log():
     assert 2 in rotors
     # a stuck servo departs from its model as soon as the command moves: flagged within 1 s
     assert 12.0 <= rotors[2] <= 13.0
+    assert f"rotor 2 flagged at {rotors[2]:.3f} s" in summary["fault_detector"]
 
 
-def test_replay_command_writes_the_run(tmp_path):
+def test_replay_tolerates_missing_samples(fly, reference_vehicle, clean):
+    """NaN rows (a logger dropping samples) are bridged and counted, not a refusal."""
+    log = fly({}, 2)[1]
+    chans = {k: v.copy() for k, v in log.channels.items()}
+    for k in ("acc_z_mps2", "pos_d_m", "servo_pos_us_3"):
+        chans[k][2000:2002] = np.nan
+    out = replay_summary(FlightLog(log.t_s, chans, log.mode, source="<holed>"), reference_vehicle)[1]
+    assert out["bridged_samples"] == 2
+    assert out["faults"] == []
+    rms = out["signals"]["acc_z"]["all"]["rmse"]
+    assert rms == pytest.approx(clean["signals"]["acc_z"]["all"]["rmse"], rel=0.05)
+
+
+def test_cli_replay_json_has_a_microgravity_score(tmp_path, fly):
+    """`simulate --replay LOG --json` carries the report's score (not null)."""
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+    from zgtool.io import write_log
+
+    log_path = tmp_path / "flight.csv"
+    write_log(fly({}, 2)[1], log_path)
+    js = tmp_path / "r.json"
+    res = CliRunner().invoke(app, ["simulate", "--replay", str(log_path), "--out", str(tmp_path / "run"),
+                                   "--json", str(js)])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(js.read_text())
+    assert isinstance(doc["microgravity"], dict) and 1e-3 < doc["microgravity"]["best_level_g_for_required_s"] < 1e-2
+
+
+def test_replay_command_writes_the_run(tmp_path, fly, reference_vehicle):
     from zgtool.cli.replay import replay_command
     from zgtool.io import write_log
 
     log_path = tmp_path / "flight.csv"
-    write_log(flight({}, 2), log_path)
+    write_log(fly({}, 2)[1], log_path)
     before = log_path.read_bytes()
     out, js = tmp_path / "run", tmp_path / "replay.json"
-    replay_command(dataclasses.replace(reference()), log_path, out, js)
+    replay_command(dataclasses.replace(reference_vehicle), log_path, out, js)
     assert log_path.read_bytes() == before
     doc = json.loads(js.read_text())
     for key in ("faults", "geofence", "exit_status", "signals", "trajectory_replay"):

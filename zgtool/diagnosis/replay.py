@@ -508,7 +508,8 @@ def log_geofence(log: FlightLog, vehicle) -> dict:
 def replay_summary(log: FlightLog, vehicle) -> tuple[ReplayReport, dict]:
     """``zgtool simulate --replay``'s result: the replay report and its JSON (SPEC simulate keys)."""
     report = replay_report(log, vehicle)
-    out = {**report.to_dict(), "faults": list(report.faults), "geofence": log_geofence(log, vehicle),
+    filled = bridge_missing(log, np.inf)[0]
+    out = {**report.to_dict(), "faults": list(report.faults), "geofence": log_geofence(filled, vehicle),
            "exit_status": "replayed", "vehicle": vehicle.source}
-    out["microgravity"] = assess_log(log, vehicle).to_dict()
+    out["microgravity"] = assess_log(filled, vehicle).to_dict()
     return report, out
