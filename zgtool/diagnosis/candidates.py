@@ -170,7 +170,7 @@ class Context:
         out = {}
         for a in "xyz":
             out[f"acc_{a}"] = np.full(n, np.hypot(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"]))
-            out[f"sens_{a}"] = np.full(n, np.sqrt(ms[f"acc_{a}"] ** 2 + ms[f"kin_{a}"] ** 2 + MODEL_TOLERANCE["sens"] ** 2))
+            out[f"sens_{a}"] = np.full(n, np.hypot(ms[f"sens_{a}"], MODEL_TOLERANCE["sens"]))
         out["acc_z"] = np.sqrt(out["acc_z"] ** 2 + self._thrust_sigma_mps2() ** 2)
         for i in range(4):
             if f"servo_{i + 1}" in ms:

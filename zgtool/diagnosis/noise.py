@@ -65,6 +65,18 @@ def independent_fraction(sos: np.ndarray, fs_hz: float, rate_hz: float) -> float
     return min(1.0, 2.0 * noise_bandwidth_hz(sos, fs_hz) / rate_hz)
 
 
+def filtered_variance(x: np.ndarray, fs_hz: float, sos: np.ndarray) -> np.ndarray:
+    """Variance per column of ``x`` after the zero-phase low-pass, from its own spectrum:
+    integral S(f) |H(f)|^4 df (Welch, mean removed). For a channel with no signal left in it
+    (the accelerometer minus the kinematic specific force: the force model cancels), this is the
+    measurement noise whatever its colour (a navigation filter's velocity is not white)."""
+    x = np.atleast_2d(np.asarray(x, dtype=float).T).T
+    nper = int(min(x.shape[0], 2 ** int(math.log2(max(4.0 * fs_hz, 16.0)))))
+    f, pxx = signal.welch(x, fs=fs_hz, nperseg=nper, axis=0, detrend="constant")
+    _, h = signal.sosfreqz(sos, worN=f, fs=fs_hz)
+    return np.trapezoid(pxx * (np.abs(h) ** 4)[:, None], f, axis=0)
+
+
 def stand_residuals(curve, stand_csv) -> tuple[np.ndarray, np.ndarray] | None:
     """(command us, thrust residual N) of the stand points against the fitted curve, or None."""
     if stand_csv is None:

@@ -33,7 +33,8 @@ from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, Plan
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
-from zgtool.diagnosis.noise import HF_BAND_START_CUTOFFS, independent_fraction, noise_bandwidth_hz, white_density
+from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
+                                    white_density)
 from zgtool.dynamics.model import build_model
 from zgtool.models.servo import simulate_servo
 from zgtool.report.assess import assess_log
@@ -164,7 +165,7 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     lp = lambda a: signal.sosfiltfilt(sos, a, axis=0)[index]  # noqa: E731
     has_rpm = all(name in log for name in ROTOR_RPM)
     rpm = log.stack(ROTOR_RPM).mean(axis=1) / vehicle.rotor.speed_rpm if has_rpm else None
-    sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos)
+    sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos, log.stack(ACC) - kin_full)
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
                       model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
@@ -173,10 +174,12 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     return data
 
 
-def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool) -> dict[str, float]:
+def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool, sens_full) -> dict[str, float]:
     """Measurement noise (1 sigma) of each compared channel after the low-pass, from the white
     density of its raw signal's high band (zgtool.diagnosis.noise). The kinematic channel's source
-    is the velocity (NED; body x, y take the horizontal mean), differentiated."""
+    is the velocity (NED; body x, y take the horizontal mean), differentiated. The sensor channel
+    (accelerometer minus kinematic specific force, ``sens_full``) carries no signal: its noise is
+    read from its whole spectrum (``filtered_variance``), coloured or not."""
     fs = log.rate_hz
     lo = HF_BAND_START_CUTOFFS * cutoff_hz
     b_id, b_diff = noise_bandwidth_hz(sos, fs), noise_bandwidth_hz(sos, fs, derivative=True)
@@ -186,6 +189,8 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool)
     sv = white_density(log.stack(VEL), fs, lo)
     for a, s0 in zip("xyz", (0.5 * (sv[0] + sv[1]),) * 2 + (sv[2],)):
         out[f"kin_{a}"] = float(np.sqrt(s0 * b_diff))
+    for a, var in zip("xyz", filtered_variance(sens_full, fs, sos)):
+        out[f"sens_{a}"] = float(np.sqrt(var))
     if has_pos:
         for i, s0 in enumerate(white_density(log.stack(SERVO_POS), fs, lo)):
             out[f"servo_{i + 1}"] = float(np.sqrt(s0 * b_id))

@@ -1,0 +1,126 @@
+"""Calibration of `zgtool diagnose`'s "none": false alarms on clean flights whose nuisances are
+perturbed within their uncertainty, and detection against magnitude per effect.
+
+    python benchmarks/diagnose_calibration.py [--flights N] [--levels K]
+
+Each clean flight is zgtool's simulator flying the reference vehicle with:
+- another thrust curve: the stand's points re-drawn by a residual bootstrap (Efron & Tibshirani,
+  An Introduction to the Bootstrap, sec. 9.5) and fitted again -- the flight's "true" curve, while
+  diagnose keeps the reference fit;
+- sensor noise 0.1-3x (log-uniform) on both accelerometers;
+- a one-sample skew (half of the flights: the servo read-back advanced one sample; a quarter:
+  the navigation states lagged one sample);
+- a third of the flights without the servo read-back.
+Prints the false-alarm rate (effect named on a clean flight) with the largest BIC drop reached,
+then for each effect, at K magnitudes, whether it was named and the parameter's error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from zgtool.diagnosis.select import DETECTION_DELTA_BIC, Diagnoser
+from zgtool.io.flightlog import POS, QUAT, SERVO_POS, VEL, FlightLog
+from zgtool.sim.simulator import SimConfig, simulate_mission
+from zgtool.sysid.stand_io import read_stand
+from zgtool.tuning.defaults import resolve_gains
+from zgtool.vehicle import load_vehicle
+from zgtool.vehicle.load import resolve_thrust_curve
+
+#: effect -> (parameter, magnitudes from small to moderate)
+MAGNITUDES = {
+    "body_drag": ("drag_coefficient_factor", (1.05, 1.15, 1.4)),
+    "rotor_inflow": ("climb_slope_n_per_mps", (0.1, 0.3, 0.9)),
+    "accel_bias": ("bias_z_mps2", (0.01, 0.03, 0.1)),
+    "servo_lag": ("time_constant_s", (0.08, 0.09, 0.11)),
+    "actuator_delay": ("delay_s", (0.004, 0.01, 0.024)),
+    "servo_deadband": ("deadband_us", (7.0, 9.0, 14.0)),
+    "rotor_speed_droop": ("fraction_per_kj", (1e-4, 3e-4, 1e-3)),
+}
+
+
+def bootstrap_vehicle(vehicle, rng, folder: Path):
+    """The vehicle with its thrust curve fitted to a residual bootstrap of its stand points."""
+    spec = vehicle.thrust_curve
+    stand = read_stand(spec.stand_csv)
+    fit = spec.curve.thrust_n(stand.command_us)
+    thrust = fit + rng.choice(stand.thrust_n - fit, size=fit.size, replace=True)
+    path = folder / f"stand_{rng.integers(1 << 30)}.csv"
+    cols = [stand.command_us, thrust, stand.torque_nm, stand.rpm]
+    header = "command_us,thrust_n" + (",torque_nm" if stand.torque_nm is not None else "") + \
+        (",rpm" if stand.rpm is not None else "")
+    np.savetxt(path, np.column_stack([c for c in cols if c is not None]), delimiter=",", header=header, comments="")
+    curve = resolve_thrust_curve(dataclasses.replace(spec, stand_csv=path, curve=None))
+    return dataclasses.replace(vehicle, thrust_curve=curve)
+
+
+def noisy_vehicle(vehicle, scale: float):
+    out = dataclasses.replace(vehicle, imu=dataclasses.replace(
+        vehicle.imu, accel_noise_density_mps2_rthz=vehicle.imu.accel_noise_density_mps2_rthz * scale))
+    pay = getattr(vehicle, "payload_accelerometer", None)
+    if pay is not None:
+        out = dataclasses.replace(out, payload_accelerometer=dataclasses.replace(
+            pay, accel_noise_density_mps2_rthz=pay.accel_noise_density_mps2_rthz * scale))
+    return out
+
+
+def skewed(log: FlightLog, names, shift: int) -> FlightLog:
+    """``names`` moved ``shift`` samples (positive: later), the ends held."""
+    chans = dict(log.channels)
+    for n in names:
+        if n in chans:
+            v = chans[n]
+            chans[n] = np.concatenate([np.repeat(v[:1], shift), v[:-shift]]) if shift > 0 else \
+                np.concatenate([v[-shift:], np.repeat(v[-1:], -shift)])
+    return FlightLog(log.t_s, chans, log.mode, log.source, log.meta)
+
+
+def perturbed_flight(base, gains, effects, rng, folder):
+    veh = noisy_vehicle(bootstrap_vehicle(base, rng, folder), float(np.exp(rng.uniform(np.log(0.1), np.log(3.0)))))
+    log = simulate_mission(dataclasses.replace(veh, effects=effects), gains, SimConfig(), rng).log
+    u = rng.uniform()
+    if u < 0.5:
+        log = skewed(log, SERVO_POS, -1)
+    elif u < 0.75:
+        log = skewed(log, POS + VEL + QUAT, 1)
+    if rng.uniform() < 1.0 / 3.0:
+        log = FlightLog(log.t_s, {k: v for k, v in log.channels.items() if k not in SERVO_POS}, log.mode, log.source)
+    return log
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--flights", type=int, default=50)
+    ap.add_argument("--levels", type=int, default=3)
+    args = ap.parse_args()
+    base = load_vehicle()
+    gains = resolve_gains(base)
+    rng = np.random.default_rng(20261216)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        alarms, worst = [], []
+        for i in range(args.flights):
+            r = Diagnoser(base).fit([perturbed_flight(base, gains, {}, rng, folder)]).result_
+            worst.append(max(row["delta_bic"] for row in r.ranking))
+            if r.effect != "none":
+                alarms.append((i, r.effect))
+            print(f"  clean {i:3d}: {r.effect:18s} best BIC drop {worst[-1]:9.1f} gap {r.gap_before:.3g}", flush=True)
+        print(f"false alarms: {len(alarms)}/{args.flights} ({100.0 * len(alarms) / args.flights:.1f} %) {alarms}; "
+              f"largest BIC drop {max(worst):.1f}, median {np.median(worst):.1f} (threshold {DETECTION_DELTA_BIC:g})")
+        print(f"\n{'effect':18s} {'magnitude':>10s} {'named':18s} {'fit':>10s} {'error %':>8s}")
+        for name, (param, levels) in MAGNITUDES.items():
+            for value in levels[-args.levels:]:
+                r = Diagnoser(base).fit([perturbed_flight(base, gains, {name: {param: value}}, rng, folder)]).result_
+                p = r.parameters.get(param, {}).get("value") if r.effect == name else None
+                err = "-" if p is None else f"{100.0 * (p - value) / value:+.1f}"
+                fit = "-" if p is None else f"{p:.4g}"
+                print(f"{name:18s} {value:10.4g} {r.effect:18s} {fit:>10s} {err:>8s}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
