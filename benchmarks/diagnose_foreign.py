@@ -56,6 +56,8 @@ def main() -> None:
         wall = time.perf_counter() - t0
         right += r.effect == label["effect"]
         extra = ""
+        if len(r.effects) > 1:
+            extra = "  (then found in turn: " + ", ".join(e["effect"] for e in r.effects[1:]) + ")"
         if r.effect == "none" and r.stopped.get("effect"):
             extra = f"  (best {r.stopped['effect']}: {r.stopped.get('why', '')})"
         print(f"{name:24s} {label_text(label):26s} {r.effect:18s} {r.gap_before:7.3g} -> {r.gap_after:<6.3g} "

@@ -221,8 +221,9 @@ def test_cli_json_and_vehicle(tmp_path, fly):
     log_path = tmp_path / "flight.csv"
     write_log(fly(CASES["accel_bias"][0], 1)[1], log_path)
     before = log_path.read_bytes()
-    out_json, out_veh = tmp_path / "d.json", tmp_path / "fitted.toml"
-    res = CliRunner().invoke(app, ["diagnose", str(log_path), "--json", str(out_json), "--write-vehicle", str(out_veh)])
+    out_json, out_veh, out_html = tmp_path / "d.json", tmp_path / "fitted.toml", tmp_path / "d.html"
+    res = CliRunner().invoke(app, ["diagnose", str(log_path), "--json", str(out_json), "--write-vehicle", str(out_veh),
+                                   "--html", str(out_html)])
     assert res.exit_code == 0, res.output
     assert log_path.read_bytes() == before                       # input untouched
     doc = json.loads(out_json.read_text())
@@ -233,6 +234,8 @@ def test_cli_json_and_vehicle(tmp_path, fly):
     assert doc["gap_before_trajectory"] == doc["gap_after_trajectory"] > 0.0
     veh = load_vehicle(out_veh)                                   # the written file loads
     assert abs(veh.effects["accel_bias"]["bias_z_mps2"] - 0.25) < 0.025
+    page = out_html.read_text()
+    assert "accel_bias" in page and "data:image/png;base64," in page
     assert CliRunner().invoke(app, ["diagnose", str(tmp_path / "missing.csv")]).exit_code == 1
 
 

@@ -30,9 +30,11 @@ def diagnose_command(
     threshold_bic: Annotated[Optional[float], typer.Option(
         "--threshold-bic", help="BIC drop (dimensionless) an effect must clear to be named (default: calibrated).")] = None,
 ) -> None:
-    """Force replay (equation error) of the log against the model, then fit every effect of the
-    library (SPEC section 5) and name the one the data support by the information criterion, or
-    "none". Prints the ranking, the parameters with 95 % intervals and the gap before/after."""
+    """Force replay (equation error) of the log against the model; nuisances first (command and
+    state skew, thrust-curve correction within the stand fit's uncertainty), then every effect of
+    the library (SPEC section 5) fitted and named only if it clears the information threshold and
+    shrinks the physical gap by the stated margin, else "none" with the best candidate and why.
+    Prints the ranking, the parameters with 95 % intervals and the gap before/after."""
     from zgtool.diagnosis.select import DETECTION_DELTA_BIC, diagnose_paths
 
     refuse_overwrite_input(logs + ([vehicle] if vehicle else []), [json, write_vehicle, html])
@@ -66,7 +68,7 @@ def _print(result) -> None:
     where = "held-out " + result.gap_log if result.held_out else result.fit_log
     console.print(f"effect: [bold]{result.effect}[/bold] (threshold BIC drop {result.threshold_delta_bic:g})")
     _print_steps(result, where)
-    dis = Table(title="where the model as given disagrees (residual RMS / noise floor)")
+    dis = Table(title="where the model as given disagrees (residual RMS in noise-model units)")
     chans = sorted({c for row in result.disagreement.values() for c in row})
     dis.add_column("phase")
     for c in chans:
@@ -84,7 +86,7 @@ def _print_steps(result, where: str) -> None:
     steps = Table(title=f"effects found in turn (gaps on {where}; each row: the model with this and the rows above)")
     for col, just in (("step", "right"), ("effect", "left"), ("BIC drop", "right"),
                       ("parameters [95 % interval] (final joint fit)", "left"),
-                      ("force gap (noise floors)", "right"), ("trajectory gap (m/s)", "right")):
+                      ("physical gap (noise model)", "right"), ("trajectory gap (m/s)", "right")):
         steps.add_column(col, justify=just)
     steps.add_row("0", "model as given", "", "", f"{result.gap_before:.3g}", _fmt_traj(result.gap_before_trajectory))
     for i, e in enumerate(result.effects, 1):
@@ -96,5 +98,11 @@ def _print_steps(result, where: str) -> None:
     stop = result.stopped
     why = stop.get("reason", "")
     if "effect" in stop:
-        why += f" ({stop['effect']}, BIC drop {stop['delta_bic']:.1f})"
+        why += f" (best: {stop['effect']}, BIC drop {stop['delta_bic']:.1f}; {stop.get('why', '')})"
     console.print(f"search stopped: {why}")
+    nuis = result.to_dict().get("nuisances", {})
+    if nuis:
+        console.print(f"nuisances: command skew {nuis.get('command_skew_s', 0.0) * 1e3:.2f} ms, state skew "
+                      f"{nuis.get('state_skew_s', 0.0) * 1e3:.2f} ms, thrust-curve correction "
+                      f"{[round(c, 2) for c in nuis.get('thrust_correction_coefficients', [])]} (prior sigmas); "
+                      f"{nuis.get('bridged_samples', 0)} missing samples bridged")

@@ -45,5 +45,5 @@ def _print(summary: dict, log_path: Path) -> None:
         console.print(f"trajectory replay: {tr['windows']} open-loop windows of {tr['window_s']:g} s, velocity error "
                       f"RMS {tr['vel_error_rms_mps']:.3g} m/s, max {tr['vel_error_max_mps']:.3g} m/s")
     console.print(f"servo fault detector: {summary['fault_detector']}")
-    for f in summary["faults"]:
-        console.print(f"  rotor {f['rotor']}: flagged at {f['detected_s']:.3f} s")
+    if summary.get("bridged_samples"):
+        console.print(f"missing samples bridged before filtering: {summary['bridged_samples']}")

@@ -44,7 +44,7 @@ def _traj(v) -> str:
 
 def _steps(result) -> str:
     rows = ["<tr><th>step</th><th>effect</th><th>BIC drop</th><th>parameters [95 % interval] (final joint fit)</th>"
-            "<th>force gap (noise floors)</th><th>trajectory gap (m/s)</th></tr>",
+            "<th>physical gap (noise-model units)</th><th>trajectory gap (m/s)</th></tr>",
             f"<tr><td class='n'>0</td><td>model as given</td><td></td><td></td><td class='n'>{result.gap_before:.3g}"
             f"</td><td class='n'>{_traj(result.gap_before_trajectory)}</td></tr>"]
     for i, e in enumerate(result.effects, 1):
@@ -56,7 +56,7 @@ def _steps(result) -> str:
     stop = result.stopped
     note = _e(stop.get("reason", ""))
     if "effect" in stop:
-        note += f" ({_e(stop['effect'])}, BIC drop {stop['delta_bic']:.1f})"
+        note += f" ({_e(stop['effect'])}, BIC drop {stop['delta_bic']:.1f}: {_e(stop.get('why', ''))})"
     return ('<div class="scroll"><table>' + "".join(rows) + "</table></div>"
             f"<p class='note'>Each row: the model with that effect and the rows above, refitted together. "
             f"Trajectory gap: RMS NED velocity error at the ends of open-loop windows re-initialised from the "
@@ -70,7 +70,7 @@ def render_html(result, vehicle, logs) -> str:
              f"</head><body><h1>zgtool diagnose</h1>",
              f"<p>logs: {', '.join(_e(p) for p in logs)}; vehicle: {_e(vehicle.source)}</p>",
              f"<h2>Effect: {_e(', '.join(e['effect'] for e in result.effects) or result.effect)}</h2>",
-             f"<p>gap (residual RMS / noise floor, 1 = noise only) on {'held-out ' if result.held_out else ''}"
+             f"<p>physical gap (force and sensor residual RMS in noise-model units, 1 = noise only) on {'held-out ' if result.held_out else ''}"
              f"{_e(result.gap_log)}: {result.gap_before:.3g} &rarr; {result.gap_after:.3g}; "
              f"threshold BIC drop {result.threshold_delta_bic:g}</p>",
              "<h2>Effects found in turn</h2>", _steps(result),
