@@ -82,7 +82,10 @@ def skewed(log: FlightLog, names, shift: int) -> FlightLog:
 
 def perturbed_flight(base, gains, effects, rng, folder):
     veh = noisy_vehicle(bootstrap_vehicle(base, rng, folder), float(np.exp(rng.uniform(np.log(0.1), np.log(3.0)))))
-    log = simulate_mission(dataclasses.replace(veh, effects=effects), gains, SimConfig(), rng).log
+    out = simulate_mission(dataclasses.replace(veh, effects=effects), gains, SimConfig(), rng)
+    if out.exit_status != "completed":
+        return None
+    log = out.log
     u = rng.uniform()
     if u < 0.5:
         log = skewed(log, SERVO_POS, -1)
@@ -96,7 +99,7 @@ def perturbed_flight(base, gains, effects, rng, folder):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--flights", type=int, default=50)
-    ap.add_argument("--levels", type=int, default=3)
+    ap.add_argument("--levels", type=int, default=3, help="magnitudes per effect, largest first kept (0: none)")
     args = ap.parse_args()
     base = load_vehicle()
     gains = resolve_gains(base)
@@ -105,17 +108,25 @@ def main() -> None:
         folder = Path(tmp)
         alarms, worst = [], []
         for i in range(args.flights):
-            r = Diagnoser(base).fit([perturbed_flight(base, gains, {}, rng, folder)]).result_
+            log = perturbed_flight(base, gains, {}, rng, folder)
+            if log is None:
+                print(f"  clean {i:3d}: mission did not complete; skipped")
+                continue
+            r = Diagnoser(base).fit([log]).result_
             worst.append(max(row["delta_bic"] for row in r.ranking))
             if r.effect != "none":
                 alarms.append((i, r.effect))
             print(f"  clean {i:3d}: {r.effect:18s} best BIC drop {worst[-1]:9.1f} gap {r.gap_before:.3g}", flush=True)
-        print(f"false alarms: {len(alarms)}/{args.flights} ({100.0 * len(alarms) / args.flights:.1f} %) {alarms}; "
+        print(f"false alarms: {len(alarms)}/{len(worst)} ({100.0 * len(alarms) / max(len(worst), 1):.1f} %) {alarms}; "
               f"largest BIC drop {max(worst):.1f}, median {np.median(worst):.1f} (threshold {DETECTION_DELTA_BIC:g})")
         print(f"\n{'effect':18s} {'magnitude':>10s} {'named':18s} {'fit':>10s} {'error %':>8s}")
         for name, (param, levels) in MAGNITUDES.items():
-            for value in levels[-args.levels:]:
-                r = Diagnoser(base).fit([perturbed_flight(base, gains, {name: {param: value}}, rng, folder)]).result_
+            for value in levels[len(levels) - args.levels:]:
+                log = perturbed_flight(base, gains, {name: {param: value}}, rng, folder)
+                if log is None:
+                    print(f"{name:18s} {value:10.4g} mission did not complete; skipped")
+                    continue
+                r = Diagnoser(base).fit([log]).result_
                 p = r.parameters.get(param, {}).get("value") if r.effect == name else None
                 err = "-" if p is None else f"{100.0 * (p - value) / value:+.1f}"
                 fit = "-" if p is None else f"{p:.4g}"
