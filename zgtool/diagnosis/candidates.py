@@ -194,21 +194,25 @@ class Context:
         alt = -d.x_full[:, 2]
         return isa_density(alt) / self.plant.stand_density
 
+    def _rotor_thrust_sigma_n(self) -> np.ndarray:
+        """(N, 4) the stand curve's local thrust uncertainty at each rotor's position (N)."""
+        if not hasattr(self, "_rotor_sigma"):
+            curve = self.vehicle.thrust_curve.curve
+            self._rotor_sigma = thrust_uncertainty_n(self._rotor_positions_used(), self._stand_points(), curve.rmse_n)
+        return self._rotor_sigma
+
     def _thrust_sigma_mps2(self) -> np.ndarray:
         """The stand curve's local thrust uncertainty as vertical specific force (m/s^2)."""
-        curve = self.vehicle.thrust_curve.curve
-        pos = self._rotor_positions_used()
-        sig = thrust_uncertainty_n(pos, self._stand_points(), curve.rmse_n).sum(axis=1)
+        sig = self._rotor_thrust_sigma_n().sum(axis=1)
         full = sig * self._density_ratio() / self.plant.mass_kg
         return self.data.lowpass_decimate(full)[self.data.use]
 
     def _thrust_basis(self) -> np.ndarray:
         """(n_used, terms) vertical specific force of a unit coefficient of each correction term."""
-        curve = self.vehicle.thrust_curve.curve
         pos = self._rotor_positions_used()
         lo, hi = float(pos.min()), float(pos.max())
         x = np.clip((pos - 0.5 * (lo + hi)) / max(0.5 * (hi - lo), 1e-6), -1.0, 1.0)
-        sig = thrust_uncertainty_n(pos, self._stand_points(), curve.rmse_n)
+        sig = self._rotor_thrust_sigma_n()
         ratio = self._density_ratio() / self.plant.mass_kg
         cols = []
         for j in range(THRUST_CORRECTION_TERMS):

@@ -276,7 +276,8 @@ def servo_defaults(vehicle) -> tuple[float, float, float]:
 
 
 def full_servo_positions(data: ReplayData, vehicle, time_constant_s=None, deadband_us=None, delay_s=None):
-    tau0, width0, delay0 = servo_defaults(vehicle)
+    given = (time_constant_s, deadband_us, delay_s)
+    tau0, width0, delay0 = servo_defaults(vehicle) if None in given else given
     tau = tau0 if time_constant_s is None else time_constant_s
     width = width0 if deadband_us is None else deadband_us
     delay_s = delay0 if delay_s is None else delay_s
@@ -382,8 +383,7 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
     driven by the logged servo commands (backlash of the vehicle's deadband, then the plant's
     own lag state, as the simulator's servo chain) for ``window_s``; returns the NED velocity
     error at the window ends, with their times."""
-    from zgtool.dynamics.integrators import rk4_step
-    from zgtool.dynamics.plant import derivative
+    from zgtool.dynamics.plant import rk4_steps
     from zgtool.models.servo import backlash
 
     tau, width, delay = servo_defaults(vehicle)
@@ -394,17 +394,19 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
         targets = np.vstack([np.repeat(targets[:1], shift, axis=0), targets[:-shift]])
     n_win = max(1, int(round(window_s / np.median(np.diff(t)))))
     ends, errors = [], []
+    pv, tt, qt = plant.packed
+    u = np.zeros(N_INPUT)
+    u[4:12] = (*[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0)
     for start in range(0, t.size - n_win, n_win):
         if not data.use_full[start:start + n_win + 1].all():
             continue
-        x = data.x_full[start].tolist()
+        x = data.x_full[start].copy()
         x[17] = 0.0
         for k in range(start, start + n_win):
-            u = (*targets[k], *[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0, data.drag_cd[k], 0.0, 0.0, 0.0)
+            u[0:4], u[12] = targets[k], data.drag_cd[k]
             h = t[k + 1] - t[k]
             steps = max(1, int(round(h / dt_s)))
-            for _ in range(steps):
-                x = rk4_step(derivative, t[k], x, h / steps, u, plant)
+            x = rk4_steps(x, u, pv, tt, qt, h / steps, steps)   # the simulator's compiled RK4
         r = np.asarray(rotation_matrix(*x[6:10])).reshape(3, 3)
         ref = data.x_full[start + n_win]
         r_ref = np.asarray(rotation_matrix(*ref[6:10])).reshape(3, 3)
