@@ -50,9 +50,12 @@ from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicl
 from zgtool.errors import ZgtoolError
 
 #: Information a candidate must add to be named (BIC drop, in the noise model's units). Kass &
-#: Raftery (JASA 90(430), 1995, sec. 3.2) call a drop above 10 "very strong" evidence; model-form
-#: error the noise model does not cover makes clean flights reach more, so the threshold is set
-#: from flights with nuisances perturbed (benchmarks/diagnose_calibration.py).
+#: Raftery (JASA 90(430), 1995, sec. 3.2) call a drop above 10 "very strong" evidence; 30 leaves
+#: room for model-form error the noise model does not cover. It does not decide alone: on 50 clean
+#: flights with nuisances perturbed within their uncertainty (benchmarks/diagnose_calibration.py:
+#: bootstrapped stand curve, sensor noise 0.1-3x, one-sample command or state skew, a third
+#: without read-back) 14 reached drops of 36-74, and none of them shrank the physical gap by
+#: GAP_MARGIN: 0/50 named (95 % upper bound 6 %). The three clean foreign flights: best drop < 0.
 DETECTION_DELTA_BIC = 30.0
 #: The share of the squared physical gap (the mean square of the normalised residual) a named
 #: effect must remove. A quarter: an effect that explains less than that of what the forces and
