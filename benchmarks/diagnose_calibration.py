@@ -117,8 +117,10 @@ def main() -> None:
             if r.effect != "none":
                 alarms.append((i, r.effect))
             print(f"  clean {i:3d}: {r.effect:18s} best BIC drop {worst[-1]:9.1f} gap {r.gap_before:.3g}", flush=True)
-        print(f"false alarms: {len(alarms)}/{len(worst)} ({100.0 * len(alarms) / max(len(worst), 1):.1f} %) {alarms}; "
-              f"largest BIC drop {max(worst):.1f}, median {np.median(worst):.1f} (threshold {DETECTION_DELTA_BIC:g})")
+        if worst:
+            print(f"false alarms: {len(alarms)}/{len(worst)} ({100.0 * len(alarms) / len(worst):.1f} %) {alarms}; "
+                  f"largest BIC drop {max(worst):.1f}, median {np.median(worst):.1f} "
+                  f"(threshold {DETECTION_DELTA_BIC:g})")
         print(f"\n{'effect':18s} {'magnitude':>10s} {'named':18s} {'fit':>10s} {'error %':>8s}")
         for name, (param, levels) in MAGNITUDES.items():
             for value in levels[len(levels) - args.levels:]:
