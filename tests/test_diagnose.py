@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from zgtool.diagnosis.noise import noise_bandwidth_hz, thrust_uncertainty_n, white_density
-from zgtool.diagnosis.select import DETECTION_DELTA_BIC, GAP_MARGIN, effective_n, lag1
+from zgtool.diagnosis.select import DETECTION_DELTA_BIC, GAP_MARGIN, Diagnoser, effective_n, lag1
 from zgtool.io.flightlog import FlightLog
 
 #: effect -> (the [effects] table flown, the parameter checked, its true value, relative tolerance).
@@ -119,6 +119,29 @@ def test_own_clean_flight_gives_none(diagnosed, read_back):
     r = diagnosed({}, 2, read_back=read_back)
     assert r.effect == "none", (r.stopped, r.ranking[:2])
     assert r.parameters == {} and r.gap_after == r.gap_before
+
+
+def _shifted(log, names, shift: int) -> FlightLog:
+    """``names`` moved ``shift`` samples later (negative: earlier), the ends held."""
+    chans = dict(log.channels)
+    for n in names:
+        v = chans[n]
+        chans[n] = np.concatenate([np.repeat(v[:1], shift), v[:-shift]]) if shift > 0 else \
+            np.concatenate([v[-shift:], np.repeat(v[-1:], -shift)])
+    return FlightLog(log.t_s, chans, log.mode, source=f"<{names[0]} shifted {shift}>")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("names, shift", [(("servo_pos_us_1", "servo_pos_us_2", "servo_pos_us_3", "servo_pos_us_4"),
+                                            -1),
+                                           (("vel_n_mps", "vel_e_mps", "vel_d_mps", "pos_n_m", "pos_e_m", "pos_d_m"),
+                                            1)])
+def test_one_sample_skew_is_a_nuisance_not_an_effect(fly, names, shift):
+    """SPEC 4.1: loggers skew channels by up to one sample; a clean flight so logged is still "none"
+    (before the skew was a nuisance, a read-back advance was named a 1.3 % shorter servo lag)."""
+    veh, log = fly({}, 2)
+    r = Diagnoser(veh).fit([_shifted(log, names, shift)]).result_
+    assert r.effect == "none", (r.stopped, r.ranking[:2])
 
 
 @pytest.mark.slow

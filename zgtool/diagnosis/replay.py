@@ -33,6 +33,7 @@ from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, Plan
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.diagnosis.missing import bridge_missing
 from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
                                     white_density)
 from zgtool.dynamics.model import build_model
@@ -196,44 +197,6 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool,
             out[f"servo_{i + 1}"] = float(np.sqrt(s0 * b_id))
     if rpm is not None:
         out["rpm"] = float(np.sqrt(white_density(rpm, fs, lo)[0] * b_id))
-    return out
-
-
-def bridge_missing(log: FlightLog, max_bridge_s: float) -> tuple[FlightLog, int, np.ndarray]:
-    """The log with every missing (NaN) sample of a channel bridged -- linear in time, commands
-    held (zero-order, as a servo holds its last command) -- so one bad row does not blank the
-    zero-phase filter's whole span; returns (log, samples bridged, mask of samples in bridges
-    longer than ``max_bridge_s``, to be left out). A channel with nothing to bridge from is refused."""
-    t = log.t_s
-    chans, count, long_gap = {}, 0, np.zeros(t.size, dtype=bool)
-    for name, v in log.channels.items():
-        bad = ~np.isfinite(v)
-        if not bad.any():
-            chans[name] = v
-            continue
-        if bad.all():
-            raise ZgtoolError(f"{log.source}: field '{name}': no finite sample")
-        count = max(count, int(bad.sum()))
-        good = np.flatnonzero(~bad)
-        if name in SERVO_CMD:
-            held = good[np.clip(np.searchsorted(good, np.arange(t.size), side="right") - 1, 0, None)]
-            chans[name] = v[held]
-        else:
-            chans[name] = np.interp(t, t[good], v[good])
-        long_gap |= _long_runs(bad, t, max_bridge_s)
-    if not count:
-        return log, 0, long_gap
-    return FlightLog(t, chans, log.mode, log.source, log.meta), count, long_gap
-
-
-def _long_runs(bad: np.ndarray, t: np.ndarray, max_s: float) -> np.ndarray:
-    """Mask of the runs of ``bad`` longer than ``max_s``."""
-    labels, n = ndimage.label(bad)
-    out = np.zeros(bad.size, dtype=bool)
-    for k, sl in enumerate(ndimage.find_objects(labels), 1):
-        a, b = sl[0].start, sl[0].stop
-        if t[min(b, t.size - 1)] - t[max(a - 1, 0)] > max_s:
-            out[a:b] = True
     return out
 
 
