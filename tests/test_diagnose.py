@@ -114,6 +114,30 @@ def test_lateral_drag_is_not_observable_on_the_reference_mission(diagnosed):
 
 
 @pytest.mark.slow
+def test_sensor_and_force_evidence_are_separate(diagnosed):
+    """accel_bias moves the sensor channel (accelerometer minus kinematics), where force errors
+    cancel; a real force (drag) moves the accelerometer channel and never the sensor channel."""
+    moved = {name: next(row for row in diagnosed(CASES[name][0]).ranking if row["effect"] == name)["channels_moved"]
+             for name in ("accel_bias", "body_drag")}
+    assert {"sens_x", "sens_y", "sens_z"} <= set(moved["accel_bias"])
+    assert "acc_z" in moved["body_drag"] and not any(c.startswith("sens") for c in moved["body_drag"])
+    r = diagnosed(CASES["accel_bias"][0])
+    assert r.rms_before["sens_z"] > 0.2 and r.rms_after["sens_z"] < 0.05   # the 0.25 m/s^2 bias, removed
+
+
+@pytest.mark.slow
+def test_held_out_flight(fly):
+    """Fitted on one drag flight, the effect halves the gap on another (other noise seed); on a
+    flight without the effect it opens it."""
+    veh, fit_log = fly(CASES["body_drag"][0], 1)
+    r = Diagnoser(veh).fit([fit_log, fly(CASES["body_drag"][0], 3)[1]]).result_
+    assert r.effect == "body_drag" and r.held_out
+    assert r.gap_after <= 0.5 * r.gap_before, (r.gap_before, r.gap_after)
+    wrong = Diagnoser(veh).fit([fit_log, fly({}, 2)[1]]).result_
+    assert wrong.gap_after > wrong.gap_before
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("read_back", [True, False])
 def test_own_clean_flight_gives_none(diagnosed, read_back):
     r = diagnosed({}, 2, read_back=read_back)
