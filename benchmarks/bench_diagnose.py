@@ -5,8 +5,10 @@ threshold on flights with no hidden effect; accuracy on flights with each effect
 
 Prints: seconds per diagnose; the largest BIC drop any candidate reaches on clean flights (with
 and without servo read-back), against DETECTION_DELTA_BIC; for each effect the named effect,
-fitted value, 95 % interval and gap before/after (force replay, noise floors; trajectory replay,
-m/s); pairs of effects found in turn; ground effect in a 0.6 m low hover.
+fitted value, 95 % interval and gap before/after (physical gap, noise-model units; trajectory
+replay, m/s); pairs of effects found in turn; ground effect in a 0.6 m low hover. The false-alarm
+rate on perturbed clean flights and detection against magnitude: benchmarks/diagnose_calibration.py;
+the labelled foreign flights: benchmarks/diagnose_foreign.py.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ def main() -> None:
     print(f"flight: {log.duration_s:.1f} s at {log.rate_hz:.0f} Hz, {log.t_s.size} samples")
     t0 = time.perf_counter()
     Diagnoser(veh).fit([log])
-    print(f"diagnose (8 candidates): {time.perf_counter() - t0:.2f} s")
+    print(f"diagnose (8 candidates, nuisances, trajectory gap): {time.perf_counter() - t0:.2f} s (goal < 5 s)")
 
     print(f"\ncalibration on {args.seeds} clean flights (threshold {DETECTION_DELTA_BIC:g}):")
     for label, logs in (("with read-back", clean), ("without read-back", [strip_positions(c) for c in clean])):
