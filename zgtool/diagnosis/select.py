@@ -132,6 +132,7 @@ class CandidateFit:
     params: tuple[Parameter, ...]
     moved: tuple[str, ...]          # channels the candidate can move
     nuisances: dict                 # profiled nuisances (thrust-curve correction, state skew)
+    ambiguity: tuple[float, ...] = ()   # per parameter: half-width no fit can resolve (added to the interval)
     delta_bic: float = 0.0
     gap_after: float | None = None
     named: bool = False
@@ -141,10 +142,10 @@ class CandidateFit:
         """Value, unit and 95 % interval (clipped to the physical bounds; the whole bound range
         when the data do not constrain the parameter at all)."""
         out = {}
-        for p, v, s in zip(self.params, self.theta, self.sigma):
+        for p, v, s, w in zip(self.params, self.theta, self.sigma, self.ambiguity or (0.0,) * len(self.params)):
             if (p.name == SKEW) != nuisances:
                 continue
-            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, v - Z95 * s), min(p.hi, v + Z95 * s))
+            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, v - Z95 * s - w), min(p.hi, v + Z95 * s + w))
             out[p.name] = {"value": float(v), "unit": p.unit, "interval": [float(a), float(b)],
                            "std": float(s) if np.isfinite(s) else None, "identified": bool(np.isfinite(s))}
         return out
@@ -191,7 +192,11 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     # never descends near v_h under thrust) is unidentified, not known exactly.
     col = np.linalg.norm(sol.jac, axis=0)
     sigma[col <= 1e-9 * max(float(col.max()), 1e-300)] = np.inf
-    return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis)
+    # A pure delay and the logger's command skew (at most one sample, SPEC 4.1) move the same
+    # channels the same way: the delay is known only to within that sample.
+    ambiguity = tuple(ctx.dt_s if p.name == "delay_s" else 0.0 for p in cand.parameters)
+    return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis,
+                        ambiguity)
 
 
 def score(ctx: Context, fits: list[CandidateFit], base_chi2: float, base_k: int = 0) -> None:
