@@ -27,12 +27,19 @@ import numpy as np
 from scipy import ndimage, signal
 
 from zgtool.constants import G0
-from zgtool.dynamics.plant import PlantParams, forces_moments
+from numba import njit
+
+from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, PlantParams, _forces_k
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
-from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.diagnosis.missing import bridge_missing
+from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
+                                    white_density)
 from zgtool.dynamics.model import build_model
 from zgtool.models.servo import simulate_servo
+from zgtool.report.assess import assess_log
+from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
 
 #: Modes the model cannot replay: motors cut (thrust scale unknown to the model).
 EXCLUDED_MODES = ("terminate",)
@@ -47,6 +54,13 @@ EDGE_MARGIN_CYCLES = 1.5
 #: The same for ground contact, longer: lift-off releases the contact load and starts a ~50 m/s^2
 #: climb step at once, and at 1.5 periods 1 % of that (0.5 m/s^2) is still 20 noise floors.
 CONTACT_MARGIN_CYCLES = 2.0
+#: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
+#: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
+MIN_USED_SAMPLES = 50
+#: Missing samples are bridged (linear in time for states, held for commands); a bridge longer
+#: than this many low-pass periods has no information to bridge with: its span, widened by the
+#: filter's memory, is left out of the comparison.
+MAX_BRIDGE_CYCLES = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +84,10 @@ class ReplayData:
     model_index: np.ndarray      # full-rate indices where the model is evaluated
     sos_model: np.ndarray        # the same low-pass designed at the model grid's rate
     dec_in_model: np.ndarray     # decimated sample -> model-grid index
+    rpm_ratio: np.ndarray | None = None   # (n,) logged rotor speed / nominal, mean of rotors, or None
+    meas_sigma: dict | None = None        # channel -> measurement noise after the low-pass (1 sigma)
+    independent: float = 1.0              # independent samples per decimated sample (noise model)
+    bridged_samples: int = 0              # missing samples bridged before filtering
     source: str = "<memory>"
 
     @property
@@ -91,13 +109,16 @@ class ReplayData:
 
 
 def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10.0,
-            trim_s: float = 1.5, model_rate_hz: float = 50.0) -> ReplayData:
+            trim_s: float = 0.0, model_rate_hz: float = 50.0) -> ReplayData:
     """Filter, decimate and assemble the plant states of a log (see the module docstring).
 
     The model is evaluated on the raw states every ``model_rate_hz`` (its output has little
-    content above the servo bandwidth, a few Hz), then filtered with the same Butterworth
-    designed at that rate; the measurements are filtered at the log rate."""
+    content above the servo bandwidth, a few Hz), then interpolated back and filtered with the
+    same Butterworth as the measurements. Nothing is trimmed but what the filter needs (the same
+    filter runs on both sides of every comparison, so its start-up cancels); missing samples are
+    bridged first (``bridge_missing``)."""
     log.require("diagnose", ACC + GYRO + QUAT + POS + VEL + SERVO_CMD)
+    log, bridged, long_gaps = bridge_missing(log, MAX_BRIDGE_CYCLES / cutoff_hz)
     fs = log.rate_hz
     t = log.t_s
     if log.duration_s < 4 * trim_s + 2.0:
@@ -133,20 +154,50 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     # at well under a centimetre, and nothing else in the plant cares about centimetres.
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
-    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES)
+    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
     # Keep away from left-out stretches by the filter's memory, or their (unmodelled) loads
     # leak into the kept samples through the low-pass.
     use_full = _erode(use_full, EDGE_MARGIN_CYCLES / cutoff_hz * fs)
     use_full &= _erode(height > MIN_HEIGHT_M, CONTACT_MARGIN_CYCLES / cutoff_hz * fs)
     use = use_full[index]
-    if use.sum() < 20:
-        raise ZgtoolError(f"{log.source}: field 'pos_d_m': fewer than 20 airborne samples to replay")
+    if use.sum() < MIN_USED_SAMPLES:
+        raise ZgtoolError(f"{log.source}: field 'pos_d_m': {int(use.sum())} airborne samples at {fs / d_step:.0f} Hz "
+                          f"left to replay ({bridged} missing samples bridged); the fit needs {MIN_USED_SAMPLES}")
     lp = lambda a: signal.sosfiltfilt(sos, a, axis=0)[index]  # noqa: E731
+    has_rpm = all(name in log for name in ROTOR_RPM)
+    rpm = log.stack(ROTOR_RPM).mean(axis=1) / vehicle.rotor.speed_rpm if has_rpm else None
+    sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos, log.stack(ACC) - kin_full)
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
-                      model_index, sos_model, index // m_step, log.source)
+                      model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
+                      independent_fraction(sos, fs, fs / d_step), bridged, log.source)
     x[:, 13:17] = data.servo_pos_us if has_pos else full_servo_positions(data, vehicle)
     return data
+
+
+def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool, sens_full) -> dict[str, float]:
+    """Measurement noise (1 sigma) of each compared channel after the low-pass, from the white
+    density of its raw signal's high band (zgtool.diagnosis.noise). The kinematic channel's source
+    is the velocity (NED; body x, y take the horizontal mean), differentiated. The sensor channel
+    (accelerometer minus kinematic specific force, ``sens_full``) carries no signal: its noise is
+    read from its whole spectrum (``filtered_variance``), coloured or not."""
+    fs = log.rate_hz
+    lo = HF_BAND_START_CUTOFFS * cutoff_hz
+    b_id, b_diff = noise_bandwidth_hz(sos, fs), noise_bandwidth_hz(sos, fs, derivative=True)
+    out = {}
+    for a, s0 in zip("xyz", white_density(log.stack(ACC), fs, lo)):
+        out[f"acc_{a}"] = float(np.sqrt(s0 * b_id))
+    sv = white_density(log.stack(VEL), fs, lo)
+    for a, s0 in zip("xyz", (0.5 * (sv[0] + sv[1]),) * 2 + (sv[2],)):
+        out[f"kin_{a}"] = float(np.sqrt(s0 * b_diff))
+    for a, var in zip("xyz", filtered_variance(sens_full, fs, sos)):
+        out[f"sens_{a}"] = float(np.sqrt(var))
+    if has_pos:
+        for i, s0 in enumerate(white_density(log.stack(SERVO_POS), fs, lo)):
+            out[f"servo_{i + 1}"] = float(np.sqrt(s0 * b_id))
+    if rpm is not None:
+        out["rpm"] = float(np.sqrt(white_density(rpm, fs, lo)[0] * b_id))
+    return out
 
 
 def _erode(mask: np.ndarray, margin_samples: float) -> np.ndarray:
@@ -188,7 +239,8 @@ def servo_defaults(vehicle) -> tuple[float, float, float]:
 
 
 def full_servo_positions(data: ReplayData, vehicle, time_constant_s=None, deadband_us=None, delay_s=None):
-    tau0, width0, delay0 = servo_defaults(vehicle)
+    given = (time_constant_s, deadband_us, delay_s)
+    tau0, width0, delay0 = servo_defaults(vehicle) if None in given else given
     tau = tau0 if time_constant_s is None else time_constant_s
     width = width0 if deadband_us is None else deadband_us
     delay_s = delay0 if delay_s is None else delay_s
@@ -208,39 +260,56 @@ class ModelOutput:
     energy_j: np.ndarray         # (n,) shaft energy drawn (J)
 
 
-def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None) -> ModelOutput:
+def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None,
+                 angular: bool = True) -> ModelOutput:
     """The plant's specific force and angular acceleration along the log (equation error's model side).
 
     Evaluated at the full log rate, then low-passed and decimated like the measurements (the
     thrust curve is non-linear: filtering the states first would bias the fast transients).
     Energy is integrated sample by sample with the model's own shaft power (forward Euler).
-    ``positions`` (full rate, us) replace the servo positions of the log."""
-    x = data.x_full[data.model_index].copy()
+    ``positions`` (full rate, us) replace the servo positions of the log; ``angular`` False
+    leaves the angular acceleration out (NaN; diagnose compares forces only)."""
+    x = np.ascontiguousarray(data.x_full[data.model_index])
     if positions is not None:
+        x = x.copy()
         x[:, 13:17] = positions[data.model_index]
+    t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
+    pv, tt, qt = plant.packed
+    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt)
+    dec = data.dec_in_model
+    alpha_dec = data.lowpass_decimate_model(alpha) if angular else np.full((dec.size, 3), np.nan)
+    return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
+
+
+@njit(cache=True)
+def _replay_loads_k(x, t, cd, pv, tt, qt):
+    """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
+    specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
+    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power)."""
     n = x.shape[0]
     sf, alpha = np.empty((n, 3)), np.empty((n, 3))
     thrust, energy = np.empty(n), np.empty(n)
+    r, fm, thrusts, torques = np.empty(9), np.empty(6), np.empty(4), np.empty(4)
+    u = np.zeros(N_INPUT)
+    u[8:12] = 1.0
+    row = np.empty(x.shape[1])
+    m, ixx, iyy, izz = pv[_P_MASS], pv[_P_IXX], pv[_P_IYY], pv[_P_IZZ]
     e = 0.0
-    ixx, iyy, izz, m = plant.ixx, plant.iyy, plant.izz, plant.mass_kg
-    t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
-    rows = x.tolist()
     for k in range(n):
-        row = rows[k]
+        row[:] = x[k]
         row[17] = e
-        u = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, cd[k], 0.0, 0.0, 0.0)
-        (fx, fy, fz), (mx, my, mz), _, thr, power = forces_moments(t[k], row, u, plant)
-        sf[k] = (fx / m, fy / m, fz / m)
-        p, q, r = row[10], row[11], row[12]
-        # Euler's rigid-body equations, as the plant writes them (seed Eq. "angkin").
-        alpha[k] = (q * r * (iyy - izz) / ixx + mx / ixx, p * r * (izz - ixx) / iyy + my / iyy,
-                    p * q * (ixx - iyy) / izz + mz / izz)
-        thrust[k] = thr[0] + thr[1] + thr[2] + thr[3]
+        u[12] = cd[k]
+        power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
+        sf[k, 0], sf[k, 1], sf[k, 2] = fm[0] / m, fm[1] / m, fm[2] / m
+        p, q, rr = row[10], row[11], row[12]
+        alpha[k, 0] = q * rr * (iyy - izz) / ixx + fm[3] / ixx
+        alpha[k, 1] = p * rr * (izz - ixx) / iyy + fm[4] / iyy
+        alpha[k, 2] = p * q * (ixx - iyy) / izz + fm[5] / izz
+        thrust[k] = thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]
         energy[k] = e
         if k + 1 < n:
             e += power * (t[k + 1] - t[k])
-    dec = data.dec_in_model
-    return ModelOutput(data.lowpass_decimate_model(sf), data.lowpass_decimate_model(alpha), thrust[dec], energy[dec])
+    return sf, alpha, thrust, energy
 
 
 def vehicle_plant(vehicle) -> PlantParams:
@@ -277,8 +346,7 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
     driven by the logged servo commands (backlash of the vehicle's deadband, then the plant's
     own lag state, as the simulator's servo chain) for ``window_s``; returns the NED velocity
     error at the window ends, with their times."""
-    from zgtool.dynamics.integrators import rk4_step
-    from zgtool.dynamics.plant import derivative
+    from zgtool.dynamics.plant import rk4_steps
     from zgtool.models.servo import backlash
 
     tau, width, delay = servo_defaults(vehicle)
@@ -289,17 +357,19 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
         targets = np.vstack([np.repeat(targets[:1], shift, axis=0), targets[:-shift]])
     n_win = max(1, int(round(window_s / np.median(np.diff(t)))))
     ends, errors = [], []
+    pv, tt, qt = plant.packed
+    u = np.zeros(N_INPUT)
+    u[4:12] = (*[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0)
     for start in range(0, t.size - n_win, n_win):
         if not data.use_full[start:start + n_win + 1].all():
             continue
-        x = data.x_full[start].tolist()
+        x = data.x_full[start].copy()
         x[17] = 0.0
         for k in range(start, start + n_win):
-            u = (*targets[k], *[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0, data.drag_cd[k], 0.0, 0.0, 0.0)
+            u[0:4], u[12] = targets[k], data.drag_cd[k]
             h = t[k + 1] - t[k]
             steps = max(1, int(round(h / dt_s)))
-            for _ in range(steps):
-                x = rk4_step(derivative, t[k], x, h / steps, u, plant)
+            x = rk4_steps(x, u, pv, tt, qt, h / steps, steps)   # the simulator's compiled RK4
         r = np.asarray(rotation_matrix(*x[6:10])).reshape(3, 3)
         ref = data.x_full[start + n_win]
         r_ref = np.asarray(rotation_matrix(*ref[6:10])).reshape(3, 3)
@@ -316,14 +386,15 @@ class ReplayReport:
     series: dict                  # arrays for the figures: t_s, measured, model per signal
     trajectory: dict              # window ends and velocity errors
     faults: tuple[dict, ...]
-    fault_detector: str           # "ran" or why not
+    fault_detector: str           # over what it ran and which rotor it flagged when, or why it did not run
     source: str
+    bridged_samples: int = 0      # missing samples bridged before filtering (zgtool.diagnosis.replay.bridge_missing)
 
     def to_dict(self) -> dict:
         traj = self.trajectory
         err = np.linalg.norm(traj["vel_error_ned_mps"], axis=1) if traj["t_s"].size else np.zeros(0)
         return {"source": self.source, "signals": self.signals, "faults": list(self.faults),
-                "fault_detector": self.fault_detector,
+                "fault_detector": self.fault_detector, "bridged_samples": self.bridged_samples,
                 "trajectory_replay": {"window_s": WINDOW_S, "windows": int(err.size),
                                       "vel_error_rms_mps": float(np.sqrt(np.mean(err ** 2))) if err.size else None,
                                       "vel_error_max_mps": float(err.max()) if err.size else None}}
@@ -355,16 +426,17 @@ def run_fault_detector(log: FlightLog, vehicle) -> tuple[tuple[dict, ...], str]:
     and read-back positions, sample by sample, as the flight computer runs it."""
     if not all(name in log for name in SERVO_POS):
         return (), "not run: the log has no servo_pos_us_* read-back"
-    try:
-        from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
-    except ImportError as exc:   # another module's piece; the replay works without it
-        return (), f"not available: {exc}"
     cmd, pos = log.stack(SERVO_CMD), log.stack(SERVO_POS)
     det = ServoFaultDetector.from_vehicle(vehicle, 1.0 / log.rate_hz, noise_sigma_us(pos),
                                           sample_delay=sample_convention(log, vehicle))
     events = det.run(log.t_s, cmd, pos)
-    return tuple({"rotor": e.rotor, "kind": "servo_fault", "injected_s": None, "detected_s": e.detected_s,
-                  "first_exceed_s": e.first_exceed_s, "peak_residual_us": e.peak_residual_us} for e in events), "ran"
+    faults = tuple({"rotor": e.rotor, "kind": "servo_fault", "injected_s": None, "detected_s": e.detected_s,
+                    "first_exceed_s": e.first_exceed_s, "peak_residual_us": e.peak_residual_us} for e in events)
+    span = f"{log.t_s[0]:.2f}-{log.t_s[-1]:.2f} s, 4 rotors"
+    if not faults:
+        return faults, f"ran over {span}: no rotor flagged"
+    return faults, f"ran over {span}: " + "; ".join(f"rotor {f['rotor']} flagged at {f['detected_s']:.3f} s "
+                                                     f"(first exceeded {f['first_exceed_s']:.3f} s)" for f in faults)
 
 
 def replay_report(log: FlightLog, vehicle) -> ReplayReport:
@@ -387,8 +459,9 @@ def replay_report(log: FlightLog, vehicle) -> ReplayReport:
             meas = data.servo_pos_us[:, i]
             signals[f"servo_{i + 1}"] = _phase_table(meas, meas - model_pos[:, i], mode_full, data.use_full,
                                                      TOLERANCE["servo"])
-    faults, status = run_fault_detector(log, vehicle)
-    return ReplayReport(signals, series, trajectory_replay(data, plant, vehicle), faults, status, str(log.source))
+    faults, status = run_fault_detector(bridge_missing(log, np.inf)[0], vehicle)
+    return ReplayReport(signals, series, trajectory_replay(data, plant, vehicle), faults, status, str(log.source),
+                        data.bridged_samples)
 
 
 def log_geofence(log: FlightLog, vehicle) -> dict:
@@ -405,12 +478,8 @@ def log_geofence(log: FlightLog, vehicle) -> dict:
 def replay_summary(log: FlightLog, vehicle) -> tuple[ReplayReport, dict]:
     """``zgtool simulate --replay``'s result: the replay report and its JSON (SPEC simulate keys)."""
     report = replay_report(log, vehicle)
-    out = {**report.to_dict(), "faults": list(report.faults), "geofence": log_geofence(log, vehicle),
+    filled = bridge_missing(log, np.inf)[0]
+    out = {**report.to_dict(), "faults": list(report.faults), "geofence": log_geofence(filled, vehicle),
            "exit_status": "replayed", "vehicle": vehicle.source}
-    try:
-        from zgtool.report.scoring import score_log
-    except ImportError:
-        out["microgravity"] = None
-    else:
-        out["microgravity"] = score_log(log, vehicle).to_dict()
+    out["microgravity"] = assess_log(filled, vehicle).to_dict()
     return report, out
