@@ -51,11 +51,12 @@ def test_clean_flight_replays_within_noise(clean):
     assert clean["fault_detector"].startswith("ran over") and "no rotor flagged" in clean["fault_detector"]
     assert clean["faults"] == []
     assert clean["exit_status"] == "replayed" and clean["bridged_samples"] == 0
-    # the microgravity score of the flight (zgtool.report.assess): the IMU alone reads about
-    # 1.4e-3 g of noise over a 5 Hz band (SPEC 3), so the best level held for the required time
-    # lies above 1e-3 g, and a working 0-g phase keeps it well under 1e-2 g
+    # the microgravity score of the flight (zgtool.report.assess) reads the payload accelerometer
+    # the log carries (SPEC 4.1): 25 ug/rtHz, ~1e-4 g over the 5 Hz band, so the 0-g phase's best
+    # level held for the required time shows under 1e-3 g (the seed's requirement)
     mg = clean["microgravity"]
-    assert mg is not None and 1e-3 < mg["best_level_g_for_required_s"] < 1e-2, mg
+    assert mg is not None and mg["accelerometer"] == "payload", mg
+    assert 5e-5 < mg["best_level_g_for_required_s"] < 1e-3, mg
     assert mg["windows"] and mg["threshold_g"] == 1e-3
     # apex planned 2 m under the 121.92 m ceiling (reference mission); position noise is 0.02 m
     assert 110.0 < clean["geofence"]["max_altitude_m"] < 121.92
@@ -112,7 +113,8 @@ def test_cli_replay_json_has_a_microgravity_score(tmp_path, fly):
                                    "--json", str(js)])
     assert res.exit_code == 0, res.output
     doc = json.loads(js.read_text())
-    assert isinstance(doc["microgravity"], dict) and 1e-3 < doc["microgravity"]["best_level_g_for_required_s"] < 1e-2
+    # scored on the payload accelerometer the flight carries: the 0-g phase holds under 1e-3 g
+    assert isinstance(doc["microgravity"], dict) and 5e-5 < doc["microgravity"]["best_level_g_for_required_s"] < 1e-3
 
 
 def test_replay_command_writes_the_run(tmp_path, fly, reference_vehicle):

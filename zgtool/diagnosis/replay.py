@@ -36,7 +36,7 @@ from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERV
 from zgtool.diagnosis.missing import bridge_missing
 from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
                                     white_density)
-from zgtool.dynamics.model import build_model
+from zgtool.dynamics.model import actuator_params, build_model
 from zgtool.models.servo import simulate_servo
 from zgtool.report.assess import assess_log
 from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
@@ -232,10 +232,8 @@ def model_servo_positions(data: ReplayData, vehicle, time_constant_s: float | No
 
 def servo_defaults(vehicle) -> tuple[float, float, float]:
     """(time constant s, deadband us, delay s) the vehicle's model uses, its [effects] included."""
-    eff = build_model(vehicle).effects
-    tau = eff.servo_time_constant_s or vehicle.servo.time_constant_s
-    width = vehicle.servo.deadband_us if eff.servo_deadband_us is None else eff.servo_deadband_us
-    return tau, width, eff.actuator_delay_s
+    a = actuator_params(vehicle, build_model(vehicle))   # the plant's rule (zgtool.dynamics.model)
+    return a.time_constant_s, a.deadband_us, a.delay_s
 
 
 def full_servo_positions(data: ReplayData, vehicle, time_constant_s=None, deadband_us=None, delay_s=None):
