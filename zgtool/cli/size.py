@@ -23,7 +23,7 @@ _ROWS = (  # (JSON key, label, format)
     ("peak_boost_accel_g", "peak boost acceleration (g)", ".2f"),
     ("peak_brake_accel_g", "peak brake deceleration (g)", ".2f"),
     ("peak_load_factor_g", "peak load factor (g)", ".2f"),
-    ("static_thrust_to_weight", "static thrust / weight", ".2f"),
+    ("static_thrust_to_weight", "static thrust / weight (momentum theory x 0.7)", ".2f"),
     ("coast_thrust_needed_max_n", "coast: max thrust to cancel drag (N)", ".1f"),
     ("coast_thrust_available_at_worst_n", "coast: thrust available there (N)", ".1f"),
 )

@@ -44,7 +44,9 @@ def _summary(d: dict, title: str) -> Table:
             ("thrust over that range (N)", f"{t_lo:.3f} .. {t_hi:.3f}"),
             ("stand points (layout)", f"{d['stand']['n_points']} ({d['stand']['layout']})"),
             ("inverse table points", str(d["inverse_points"])),
-            ("linearity through inverse: max error", f"{100 * d['linearity']['max_abs_error_of_range']:.3g}% of range")]
+            ("inverse interpolation error (of thrust range)",
+             f"{100 * d['inverse_interpolation_error_of_range']:.2g} %"),
+            ("stand data through inverse: max error", f"{100 * d['linearity']['max_abs_error_of_range']:.3g} % of range")]
     if d.get("torque_model"):
         rows.append(("torque model, rmse (N m)", f"{d['torque_model']}, {d['torque_rmse_nm']:.4g}"))
     hyst = d.get("thrust_hysteresis")

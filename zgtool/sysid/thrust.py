@@ -214,10 +214,19 @@ class ThrustIdentification:
         out = self.fit.to_dict()
         lin = {k: v for k, v in self.linearity.items() if not isinstance(v, np.ndarray)}
         out.update(stand=self.stand.to_dict(), linearity=lin,
-                   inverse_points=self.inverse_csv.count("\n") - 1, inverse_tolerance_of_range=INVERSE_TOLERANCE)
+                   inverse_points=self.inverse_csv.count("\n") - 1, inverse_tolerance_of_range=INVERSE_TOLERANCE,
+                   inverse_interpolation_error_of_range=self.inverse_interpolation_error())
         if self.vehicle_figures is not None:
             out["vehicle"] = self.vehicle_figures
         return out
+
+    def inverse_interpolation_error(self) -> float:
+        """Largest |T(interpolated command) - T| over the thrust range, as a share of the range,
+        for the written inverse table read by linear interpolation (probed at cell quarters)."""
+        thrust, cmd = self.inverse
+        probe = (thrust[:-1, None] + np.diff(thrust)[:, None] * np.array([0.25, 0.5, 0.75])).ravel()
+        err = np.abs(self.fit.thrust_n(np.interp(probe, thrust, cmd)) - probe)
+        return float(err.max() / (self.fit.thrust_range_n[1] - self.fit.thrust_range_n[0]))
 
     def plot(self):
         """The four-panel fit figure (thrust and torque fits, residuals, inverse) as a Figure."""
