@@ -210,9 +210,9 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
 def _budget(veh, gain_set, config, seed, json) -> None:
     from zgtool.sim.budget import CONTRIBUTORS, run_budget
 
-    with _progress(len(CONTRIBUTORS), "missions") as bar:
-        task = bar.add_task("budget", total=len(CONTRIBUTORS))
-        result = run_budget(veh, gain_set, config, seed, progress=lambda k: bar.update(task, completed=k))
+    n = len(CONTRIBUTORS)
+    with _RunProgress(n, "noise budget: missions") as bar:
+        result = run_budget(veh, gain_set, config, seed, progress=lambda k: bar.update(k, n))
     d = result.to_dict()
     write_json_opt(json, d)
     table = Table(title=f"noise budget of the coast (true specific force), seed {seed}")
