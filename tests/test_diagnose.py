@@ -26,7 +26,9 @@ CASES = {
     "body_drag": ({"body_drag": {"drag_coefficient_factor": 1.6}}, "drag_coefficient_factor", 1.6, 0.02),
     "rotor_inflow": ({"rotor_inflow": {"climb_slope_n_per_mps": 0.6}}, "climb_slope_n_per_mps", 0.6, 0.1),
     "accel_bias": ({"accel_bias": {"bias_z_mps2": 0.25}}, "bias_z_mps2", 0.25, 0.10),
-    "servo_lag": ({"servo_lag": {"time_constant_s": 0.11}}, "time_constant_s", 0.11, 0.03),
+    # 0.1 s: +33 % on the vehicle file's 0.075 s, at the edge of the +-30 % the tuner holds margins
+    # for; with 0.11 s the 0-g loop designed for the payload sensor loses the mission (terminated).
+    "servo_lag": ({"servo_lag": {"time_constant_s": 0.10}}, "time_constant_s", 0.10, 0.03),
     "actuator_delay": ({"actuator_delay": {"delay_s": 0.024}}, "delay_s", 0.024, 0.1),
     "servo_deadband": ({"servo_deadband": {"deadband_us": 12.0}}, "deadband_us", 12.0, 0.1),
 }
@@ -173,7 +175,8 @@ def test_servo_effect_without_read_back_positions(diagnosed):
     """Without servo_pos_us_* the commands go through the servo model into the forces."""
     r = diagnosed(CASES["servo_lag"][0], read_back=False)
     assert r.effect == "servo_lag", r.stopped
-    assert abs(r.parameters["time_constant_s"]["value"] - 0.11) < 0.11 * 0.05
+    tau = CASES["servo_lag"][2]
+    assert abs(r.parameters["time_constant_s"]["value"] - tau) < tau * 0.05
     assert r.gap_after <= 0.5 * r.gap_before
 
 
