@@ -106,6 +106,13 @@ class MissionResult:
         """The flight as a table (SPEC 4.1 columns, ``true_acc_*``, ``mixer_level``, ``mode``)."""
         return self.outcome.log.to_pandas()
 
+    def plot(self, threshold_g: float = 1e-3):
+        """The mission figure (the seed's Fig. "simgz": altitude, level, commands, modes) as a
+        matplotlib Figure built without pyplot."""
+        from zgtool.sim.plot import mission_figure
+
+        return mission_figure(self.log, threshold_g, fixed_pitch=self.config.fixed_pitch)
+
     @property
     def mission_outcome(self) -> MissionOutcome:
         """How the flight ended (JSON ``outcome``)."""
