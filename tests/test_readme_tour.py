@@ -1,0 +1,69 @@
+"""The README's tour runs as written in a plain folder with only the shipped `data/` (no
+`../shared`), and prints the numbers the README quotes."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+
+#: Figures the README quotes, as the command prints them: (command prefix, printed text).
+QUOTED = [
+    ("zgtool size", "6.445"),
+    ("zgtool size", "4.75"),
+    ("zgtool sysid thrust", "bem_momentum"),
+    ("zgtool sysid thrust", "0.012 %"),
+    ("zgtool sysid thrust", "1.14 % of range"),
+    ("zgtool sysid servo", "0.07494"),
+    ("zgtool sysid servo", "5.004"),
+    ("zgtool tune", "2.12"),
+    ("zgtool tune", "61.3"),
+    ("zgtool simulate --out reports/mission", "6.928"),
+    ("zgtool simulate --out reports/mission", "118.44"),
+    ("zgtool simulate --fault 2:stuck@7", "27.2 m/s"),
+    ("zgtool simulate --fault 2:stuck@7", "85.9"),
+    ("zgtool report reports/mission", "0.000236"),
+    ("zgtool report data/freefall", "0.614"),
+    ("zgtool diagnose", "1.601"),
+    ("zgtool diagnose", "0.2482"),
+]
+
+
+def tour_commands() -> list[str]:
+    """Every `zgtool ...` line of the tour, in order (the Monte Carlo of 200 takes minutes: the
+    Monte Carlo tests cover it)."""
+    tour = README.split("## Tour of the commands", 1)[1].split("\n## ", 1)[0]
+    lines = [ln.strip() for ln in tour.splitlines() if ln.startswith("    zgtool ")]
+    return [ln for ln in lines if "--monte-carlo" not in ln]
+
+
+def test_every_quoted_figure_is_in_the_readme():
+    missing = [text for _, text in QUOTED if text not in README]
+    assert not missing, f"quoted in the test but not in the README: {missing}"
+
+
+@pytest.mark.slow
+def test_the_tour_runs_in_a_plain_folder(tmp_path):
+    work = tmp_path / "clone"
+    work.mkdir()
+    shutil.copytree(ROOT / "data", work / "data")
+    env = {**os.environ, "COLUMNS": "100", "PYTHONPATH": str(ROOT)}
+    outputs = {}
+    for line in tour_commands():
+        args = line.split()[1:]
+        res = subprocess.run([sys.executable, "-m", "zgtool", *args], cwd=work, env=env, capture_output=True,
+                             text=True, timeout=600)
+        assert res.returncode == 0, (line, res.stderr[-1500:])
+        outputs[line] = re.sub(r"\s+", " ", res.stdout)
+    for prefix, text in QUOTED:
+        printed = " ".join(out for cmd, out in outputs.items() if cmd.startswith(prefix))
+        assert text in printed, (prefix, text)
+    assert not (tmp_path / "shared").exists()
