@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import hashlib
 import os
 import re
@@ -31,7 +32,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(os.environ.get("ZGTOOL_ROOT", Path(__file__).resolve().parents[1]))
 SHARED = Path("/work/shared")
 MEMORY_LIMIT_BYTES = 4 * 1024 ** 3
 
@@ -130,8 +131,11 @@ def _hash_inputs(cwd: Path, argv: list[str], extra_dir: Path | None) -> dict[str
     files = set()
     for arg in argv:
         p = (cwd / arg) if not os.path.isabs(arg) else Path(arg)
-        if p.is_file():
-            files.add(p.resolve())
+        try:
+            if p.is_file():
+                files.add(p.resolve())
+        except (OSError, ValueError):
+            pass
     if extra_dir is not None and extra_dir.exists():
         files.update(p.resolve() for p in extra_dir.rglob("*") if p.is_file())
     out = {}
@@ -196,7 +200,8 @@ def run_case(row, scratch_parent: Path, gains_json: Path, timeout_s: float) -> O
     assert argv[0] == "zgtool"
     for arg in argv:   # output folders the command names under $OUT
         if arg.startswith(str(scratch / "out")):
-            Path(arg).parent.mkdir(parents=True, exist_ok=True)
+            with contextlib.suppress(OSError):
+                Path(arg).parent.mkdir(parents=True, exist_ok=True)
     before = _hash_inputs(cwd, argv[1:], ow)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "120", "PYTHONWARNINGS": ""}
     t0 = time.monotonic()
@@ -274,7 +279,10 @@ def main() -> None:
         scratch_parent = Path(tmp)
         gains = make_gains(scratch_parent)
         with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            outcomes = list(pool.map(lambda r: run_case(r, scratch_parent, gains, args.timeout_s), rows))
+            outcomes = []
+            for o in pool.map(lambda r: run_case(r, scratch_parent, gains, args.timeout_s), rows):
+                outcomes.append(o)
+                print(f"  {len(outcomes)}/{len(rows)} {o.case_id}: {o.observed}", file=sys.stderr, flush=True)
     print_table(outcomes)
     summarize(outcomes)
 

@@ -6,10 +6,12 @@ from pathlib import Path
 from typing import Annotated, List, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
-                               refuse_overwrite_input, write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded
 
 
 def register(app) -> None:
@@ -28,15 +30,16 @@ def diagnose_command(
     html: Annotated[Optional[Path], typer.Option("--html", dir_okay=False,
                                                  help="Write a self-contained HTML report with figures.")] = None,
     threshold_bic: Annotated[Optional[float], typer.Option(
-        "--threshold-bic", help="BIC drop (dimensionless) an effect must clear to be named (default: calibrated).")] = None,
+        "--threshold-bic", callback=bounded(0, 1e6), help="BIC drop (dimensionless) an effect must clear to be named (default: calibrated).")] = None,
 ) -> None:
     """Force replay (equation error) of the log against the model, then fit every effect of the
     library (SPEC section 5) and name the one the data support by the information criterion, or
     "none". Prints the ranking, the parameters with 95 % intervals and the gap before/after."""
     from zgtool.diagnosis.select import DETECTION_DELTA_BIC, diagnose_paths
 
-    refuse_overwrite_input(logs + ([vehicle] if vehicle else []), [json, write_vehicle, html])
     veh = load_vehicle_opt(vehicle)
+    check_outputs([*logs, vehicle, *vehicle_inputs(veh)],
+                  [("--json", json), ("--write-vehicle", write_vehicle), ("--html", html)])
     result = diagnose_paths(veh, logs, DETECTION_DELTA_BIC if threshold_bic is None else threshold_bic)
     _print(result)
     write_json_opt(json, result.to_dict())
@@ -45,12 +48,12 @@ def diagnose_command(
 
         _write(veh, result.effects_table(), write_vehicle,
                note=f"effects {', '.join(result.effects_table()) or 'none'} fitted on {result.fit_log}")
-        console.print(f"wrote {write_vehicle}")
+        console.print(f"wrote {escape(str(write_vehicle))}")
     if html is not None:
         from zgtool.diagnosis.html import write_html
 
         write_html(result, veh, logs, html)
-        console.print(f"wrote {html}")
+        console.print(f"wrote {escape(str(html))}")
 
 
 def _print(result) -> None:
@@ -63,7 +66,7 @@ def _print(result) -> None:
         mark = " *" if row["effect"] == result.effect else ""
         table.add_row(row["effect"] + mark, f"{row['delta_bic']:.1f}", params)
     console.print(table)
-    where = "held-out " + result.gap_log if result.held_out else result.fit_log
+    where = escape("held-out " + str(result.gap_log) if result.held_out else str(result.fit_log))
     console.print(f"effect: [bold]{result.effect}[/bold] (threshold BIC drop {result.threshold_delta_bic:g})")
     _print_steps(result, where)
     dis = Table(title="where the model as given disagrees (residual RMS / noise floor)")
@@ -97,4 +100,4 @@ def _print_steps(result, where: str) -> None:
     why = stop.get("reason", "")
     if "effect" in stop:
         why += f" ({stop['effect']}, BIC drop {stop['delta_bic']:.1f})"
-    console.print(f"search stopped: {why}")
+    console.print(f"search stopped: {escape(why)}")

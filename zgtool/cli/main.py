@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import signal
+import sys
+import warnings
 from typing import Annotated, Optional
 
 import typer
@@ -38,5 +41,61 @@ for _module in (vehicle, size, sysid, tune, simulate, report, diagnose, log):
     _module.register(app)
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so every ``finally`` (temporary files and folders of
+    zgtool.io.atomic) runs before the process exits with 128 + 15."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _one_line_os_error(exc: OSError) -> int:
+    """An operating-system refusal the commands did not foresee (name too long, disk full, a
+    parent that is a file): one line naming the path, exit 1."""
+    where = exc.filename if exc.filename is not None else "output"
+    print(f"zgtool: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+    return 1
+
+
+#: Commands that draw no figure: they stay free of matplotlib's import time.
+_NO_FIGURES = ("vehicle", "log", "--help", "--version")
+
+
+def _plain_text_figures(args: list[str]) -> None:
+    """Figure titles carry file names; a name such as ``m$\\foo$.csv`` would be parsed as
+    mathtext (and refused by matplotlib's parser). zgtool's figures use no mathtext, so it is off."""
+    if not args or args[0] in _NO_FIGURES:
+        return
+    import matplotlib
+
+    matplotlib.rcParams["text.parse_math"] = False
+
+
 def run() -> None:
-    app()
+    """Run the app and choose what reaches stderr.
+
+    Warnings (numpy/scipy RuntimeWarnings of an intermediate step) are held until the outcome is
+    known: a refusal (exit 1) prints only its one line, because the warning is about a result
+    that was refused anyway; any other outcome shows them after the command's own output. The
+    commands' own checks are what refuse bad input; holding warnings only keeps the refusal one
+    line where a library warns on its way to a refused result. Ctrl-C exits 130, SIGTERM 143,
+    both after the temporary outputs are removed."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _plain_text_figures(sys.argv[1:])
+    with warnings.catch_warnings(record=True) as held:
+        try:
+            app()
+            code = 0
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        except KeyboardInterrupt:
+            code = 130
+        except Terminated:
+            code = 128 + signal.SIGTERM
+        except OSError as exc:
+            code = _one_line_os_error(exc)
+    if code != 1:
+        for w in held:
+            sys.stderr.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
+    sys.exit(code)

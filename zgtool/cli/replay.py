@@ -5,30 +5,31 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import console, refuse_overwrite_input, write_json_opt
+from zgtool.cli.common import console, write_json_opt
 
 
-def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | None) -> None:
+def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | None, overwrite: bool = False) -> None:
+    """The caller (simulate) has checked the outputs against the inputs (zgtool.cli.guards)."""
     from zgtool.diagnosis.plots import replay_figure
     from zgtool.diagnosis.replay import replay_summary
     from zgtool.io import read_log
-    from zgtool.io.atomic import write_bytes, write_json
+    from zgtool.io.atomic import atomic_dir, write_bytes, write_json
 
     out_dir = Path(out_dir)
-    refuse_overwrite_input([log_path], [json_path, out_dir / "replay.json", out_dir / "replay.png"])
     report, summary = replay_summary(read_log(log_path), vehicle)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "replay.json", summary)
-    write_bytes(out_dir / "replay.png", replay_figure(report, f"force replay of {log_path} ({vehicle.source})"))
+    with atomic_dir(out_dir, replace=overwrite) as tmp:
+        write_json(tmp / "replay.json", summary)
+        write_bytes(tmp / "replay.png", replay_figure(report, f"force replay of {log_path} ({vehicle.source})"))
     write_json_opt(json_path, summary)
     _print(summary, log_path)
-    console.print(f"wrote {out_dir}/ (replay.json, replay.png)")
+    console.print(f"wrote {escape(str(out_dir))}/ (replay.json, replay.png)")
 
 
 def _print(summary: dict, log_path: Path) -> None:
-    table = Table(title=f"force replay of {log_path}: NRMSE / VAF % / time in tolerance")
+    table = Table(title=f"force replay of {escape(str(log_path))}: NRMSE / VAF % / time in tolerance")
     phases = list(dict.fromkeys(p for sig in summary["signals"].values() for p in sig))
     table.add_column("signal")
     for p in phases:
@@ -44,6 +45,6 @@ def _print(summary: dict, log_path: Path) -> None:
     if tr["windows"]:
         console.print(f"trajectory replay: {tr['windows']} open-loop windows of {tr['window_s']:g} s, velocity error "
                       f"RMS {tr['vel_error_rms_mps']:.3g} m/s, max {tr['vel_error_max_mps']:.3g} m/s")
-    console.print(f"servo fault detector: {summary['fault_detector']}")
+    console.print(f"servo fault detector: {escape(str(summary['fault_detector']))}")
     for f in summary["faults"]:
         console.print(f"  rotor {f['rotor']}: flagged at {f['detected_s']:.3f} s")

@@ -7,10 +7,12 @@ from pathlib import Path
 from typing import Annotated, List, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
-                               refuse_overwrite_input, write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded
 from zgtool.errors import ZgtoolError
 
 
@@ -31,11 +33,11 @@ def report_command(
                                                dir_okay=False, show_default=False)],
     compare: Annotated[bool, typer.Option("--compare", help="Put the logs side by side with their repeatability "
                                           "(median and spread); implied by several LOGs.")] = False,
-    threshold_g: Annotated[Optional[float], typer.Option("--threshold-g", help="Level threshold in g "
+    threshold_g: Annotated[Optional[float], typer.Option("--threshold-g", callback=bounded(0, 10, lo_open=True), help="Level threshold in g "
                            "(default: the vehicle's mission.microgravity_threshold_g, 1e-3).")] = None,
-    lowpass_hz: Annotated[float, typer.Option("--lowpass-hz", help="Zero-phase Butterworth low-pass cutoff in Hz "
+    lowpass_hz: Annotated[float, typer.Option("--lowpass-hz", callback=bounded(1e-2, 1e5, zero_ok=True), help="Zero-phase Butterworth low-pass cutoff in Hz "
                           "applied before the level is taken; 0 disables it.")] = 5.0,
-    required_s: Annotated[Optional[float], typer.Option("--required-s", help="Required window duration in s "
+    required_s: Annotated[Optional[float], typer.Option("--required-s", callback=bounded(0, 3600, lo_open=True), help="Required window duration in s "
                           "(default: the vehicle's mission.required_duration_s, 4 s); 4 s and 5 s (seed) "
                           "are judged as well.")] = None,
     time_col: Annotated[Optional[str], typer.Option("--time-col", help="Foreign table: time column, in s "
@@ -55,8 +57,8 @@ def report_command(
 
     if compare and len(logs) < 2:
         raise ZgtoolError("--compare: needs at least two logs")
-    refuse_overwrite_input(logs, [json, html])
     veh = load_vehicle_opt(vehicle)
+    check_outputs([*logs, vehicle, *vehicle_inputs(veh)], [("--json", json), ("--html", html)])
     result = build_report(logs, vehicle=veh, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                           required_s=required_s, time_col=time_col, acc_cols=acc_cols,
                           acc_unit=None if acc_unit is None else acc_unit.value)
@@ -69,14 +71,14 @@ def report_command(
         from zgtool.report.html import write_html
 
         write_html(result, html)
-        console.print(f"HTML report written to {html}")
+        console.print(f"HTML report written to {escape(str(html))}")
 
 
 def _print_flight(a) -> None:
     from zgtool.report.microgravity import claim_level
 
     s = a.score
-    table = Table(title=f"Microgravity: {a.source}")
+    table = Table(title=f"Microgravity: {escape(str(a.source))}")
     table.add_column("figure of merit")
     table.add_column("value", justify="right")
     lw = "" if s.longest_window is None else f"  ({s.longest_window[0]:.3f} to {s.longest_window[1]:.3f} s)"
@@ -100,7 +102,7 @@ def _print_flight(a) -> None:
     console.print(table)
     for r in s.requirements:
         style = "yellow" if r["passed"] is None else ("green" if r["passed"] else "red")
-        console.print(f"[{style}]{r['verdict']}[/{style}]")
+        console.print(f"[{style}]{escape(r['verdict'])}[/{style}]")
 
 
 def _print_comparison(result) -> None:
@@ -120,4 +122,4 @@ def _print_comparison(result) -> None:
         table.add_row(LABELS[name], *[fmt(v) for v in values], fmt(r["median"]), fmt(r["range"]), fmt(r["iqr"]))
     console.print(table)
     for k, f in enumerate(result.flights):
-        console.print(f"#{k + 1}: {f.source}")
+        console.print(f"#{k + 1}: {escape(str(f.source))}")

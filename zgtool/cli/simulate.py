@@ -3,14 +3,28 @@
 from __future__ import annotations
 
 import datetime as _dt
+import math
+import os
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import RunFolder, check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded, count, refuse_long, seed as seed_check
+from zgtool.io.atomic import check_dir_target
+
+#: Wall seconds per simulated second of one mission on one core (measured: 20 s of flight in
+#: 2.6 s on a loaded 2-core machine, so 0.13; 0.05 leaves room for faster machines): it sizes the
+#: estimate a Monte Carlo count that would run for hours is refused with.
+_WALL_PER_SIM_S = 0.05
+#: What each kind of run puts in --out.
+RUN_FILES = ("flight.csv", "flight.ulg", "summary.json", "mission.png", "report.html")
+MONTE_CARLO_FILES = ("monte_carlo.csv", "monte_carlo.json", "monte_carlo.png")
 
 
 def register(app) -> None:
@@ -30,21 +44,27 @@ def simulate_command(
         gains: Annotated[Optional[Path], typer.Option("--gains", dir_okay=False,
                                                       help="Gains JSON written by `zgtool tune`.")] = None,
         fault: Annotated[Optional[list[str]], typer.Option(
-            "--fault", help="Inject ROTOR:KIND@T_S (KIND stuck, runaway, slow, loss; T_S in s); repeatable.")] = None,
+            "--fault", callback=_fault_times, help="Inject ROTOR:KIND@T_S (KIND stuck, runaway, slow, loss; T_S in s); repeatable.")] = None,
         integrator: Annotated[str, typer.Option("--integrator", help="rk4 or bs3 (fixed step).")] = "rk4",
-        dt_s: Annotated[float, typer.Option("--dt-s", help="Integration step (s).")] = 0.004,
+        dt_s: Annotated[float, typer.Option("--dt-s", callback=bounded(1e-5, 0.05),
+                                            help="Integration step (s).")] = 0.004,
         fixed_pitch: Annotated[bool, typer.Option("--fixed-pitch", help="Fly the fixed-pitch variant "
                                                   "(thrust from rotor speed squared, no negative thrust).")] = False,
-        seed: Annotated[int, typer.Option("--seed", help="Seed of every random draw.")] = 0,
+        seed: Annotated[int, typer.Option("--seed", callback=seed_check,
+                                          help="Seed of every random draw (>= 0).")] = 0,
         no_noise: Annotated[bool, typer.Option("--no-noise", help="Ideal sensors.")] = False,
-        max_time_s: Annotated[float, typer.Option("--max-time-s", help="Simulated time limit (s).")] = 60.0,
-        monte_carlo: Annotated[int, typer.Option("--monte-carlo", help="Fly N dispersed missions.")] = 0,
+        max_time_s: Annotated[float, typer.Option("--max-time-s", callback=bounded(0, 3600, lo_open=True),
+                                                  help="Simulated time limit (s).")] = 60.0,
+        monte_carlo: Annotated[int, typer.Option("--monte-carlo", callback=count(10_000_000, 0.0, "missions"),
+                                                 help="Fly N dispersed missions.")] = 0,
         dispersions: Annotated[Optional[Path], typer.Option("--dispersions", dir_okay=False,
                                                             help="Dispersion TOML for --monte-carlo.")] = None,
         random_faults: Annotated[bool, typer.Option("--random-faults",
                                                     help="With --monte-carlo: one random fault per run.")] = False,
         replay: Annotated[Optional[Path], typer.Option("--replay", dir_okay=False,
                                                        help="Replay a recorded flight (CSV or ULog).")] = None,
+        overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace a non-empty --out folder "
+                                                "(atomically: it holds the old run or the new one).")] = False,
 ) -> None:
     """Fly the microgravity mission in the 6-DOF simulator and write the run folder: flight CSV
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
@@ -54,18 +74,39 @@ def simulate_command(
     from zgtool.sim.simulator import SimConfig
 
     veh = load_vehicle_opt(vehicle)
+    out = out or _default_out()
+    names = ("replay.json", "replay.png") if replay else MONTE_CARLO_FILES if monte_carlo else RUN_FILES
+    check_outputs([vehicle, *vehicle_inputs(veh), gains, dispersions, replay], [("--json", json)],
+                  [RunFolder("--out", out, names)])
+    check_dir_target(out, replace=overwrite)
+    if monte_carlo:
+        refuse_long("--monte-carlo", monte_carlo, max_time_s * _WALL_PER_SIM_S / (os.cpu_count() or 1),
+                    f"missions of {max_time_s:g} s on {os.cpu_count() or 1} cores")
     if replay is not None:
         from zgtool.cli.replay import replay_command
 
-        return replay_command(veh, replay, out or _default_out(), json)
+        return replay_command(veh, replay, out, json, overwrite)
     config = SimConfig(dt_s=dt_s, integrator=integrator, fixed_pitch=fixed_pitch,
                        faults=tuple(parse_fault(f) for f in fault or ()), max_time_s=max_time_s,
                        sensor_noise=not no_noise)
     gain_set = resolve_gains(veh, gains)
-    out = out or _default_out()
     if monte_carlo:
-        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json)
-    _single(veh, gain_set, config, seed, out, json)
+        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json,
+                            overwrite)
+    _single(veh, gain_set, config, seed, out, json, overwrite)
+
+
+def _fault_times(values):
+    """The T_S of every ``ROTOR:KIND@T_S`` is a finite time >= 0 (the rest: zgtool.sim.actuators)."""
+    for text in values or ():
+        t = text.rpartition("@")[2]
+        try:
+            t_s = float(t)
+        except ValueError:
+            continue   # parse_fault refuses the form
+        if not math.isfinite(t_s) or t_s < 0:
+            raise typer.BadParameter(f"'{text}': T_S must be a finite time >= 0 s, got {t}")
+    return values
 
 
 def _progress(total_s: float, label: str):
@@ -73,15 +114,18 @@ def _progress(total_s: float, label: str):
                     TimeElapsedColumn(), console=console, transient=True)
 
 
-def _single(veh, gain_set, config, seed, out, json) -> None:
+def _single(veh, gain_set, config, seed, out, json, overwrite) -> None:
+    from zgtool.io.atomic import atomic_dir
     from zgtool.sim.run import fly, write_run
 
     with _progress(config.max_time_s, "simulating (s)") as bar:
         task = bar.add_task("sim", total=config.max_time_s)
         result = fly(veh, gain_set, config, seed, progress=lambda t: bar.update(task, completed=t))
-    paths = write_run(result, veh, out, json)
+    with atomic_dir(out, replace=overwrite) as tmp:
+        write_run(result, veh, tmp)
     d = result.to_dict(veh)
-    table = Table(title=f"zgtool simulate: {veh.source}")
+    write_json_opt(json, d)
+    table = Table(title=f"zgtool simulate: {escape(veh.source)}")
     table.add_column("figure")
     table.add_column("value", justify="right")
     s, st = d["microgravity"], d["microgravity_true"]
@@ -104,11 +148,12 @@ def _single(veh, gain_set, config, seed, out, json) -> None:
         table.add_row(f"fault rotor {f['rotor']} {f['kind']}", det)
     console.print(table)
     for req in s.get("requirements", []):
-        console.print(f"  {req.get('verdict', req)}")
-    console.print(f"wrote {paths['csv'].parent}/ (flight.csv, flight.ulg, summary.json, mission.png, report.html)")
+        console.print(f"  {escape(str(req.get('verdict', req)))}")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(RUN_FILES)})")
 
 
-def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json) -> None:
+def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, overwrite) -> None:
+    from zgtool.io.atomic import atomic_dir
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
     disp = load_dispersions(dispersions)
@@ -117,7 +162,8 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults,
                              progress=lambda k: bar.update(task, completed=k))
     summary = summarize(df, veh.mission.required_duration_s)
-    write_monte_carlo(df, summary, veh, out)
+    with atomic_dir(out, replace=overwrite) as tmp:
+        write_monte_carlo(df, summary, veh, tmp)
     write_json_opt(json, summary)
     table = Table(title=f"Monte Carlo: {n} missions, seed {seed}")
     table.add_column("figure")
@@ -134,4 +180,4 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         table.add_row("faults detected", f"{summary['faults_detected']} / {summary['faulted_runs']}")
     table.add_row("false alarms", str(summary["false_alarms"]))
     console.print(table)
-    console.print(f"wrote {out}/ (monte_carlo.csv, monte_carlo.json, monte_carlo.png)")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(MONTE_CARLO_FILES)})")

@@ -6,10 +6,16 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, refuse_overwrite_input,
-                               write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import sweep_spec
+
+#: Wall time of one sweep point (one 1-D trajectory solve, s), a generous figure for a shared
+#: 2-core machine; it sizes the estimate a huge N is refused with.
+_POINT_S = 0.05
 
 _ROWS = (  # (JSON key, label, format)
     ("microgravity_time_s", "microgravity time (s)", ".3f"),
@@ -44,16 +50,19 @@ def _table(d: dict, title: str) -> Table:
     return table
 
 
-def _write_sweep(sweep, out: Path, vehicle: Path | None, vacuum_limit_s: float) -> list[Path]:
+def _sweep_paths(out: Path, name: str) -> tuple[Path, Path]:
+    return out / f"sweep_{name}.csv", out / f"sweep_{name}.png"
+
+
+def _write_sweep(sweep, out: Path, vacuum_limit_s: float) -> list[Path]:
     from zgtool.io.atomic import write_text
     from zgtool.sizing.plot import plot_sweep
 
-    csv_path, png_path = (out / f"sweep_{sweep.spec.name}.{ext}" for ext in ("csv", "png"))
-    refuse_overwrite_input([vehicle], [csv_path, png_path])
+    csv_path, png_path = _sweep_paths(out, sweep.spec.name)
     write_text(csv_path, sweep.to_pandas().to_csv(index=False))
     plot_sweep(sweep, png_path, vacuum_limit_s=vacuum_limit_s)
     best = sweep.best()
-    console.print(f"sweep {sweep.spec.name}: {len(sweep.rows)} points"
+    console.print(f"sweep {escape(sweep.spec.name)}: {len(sweep.rows)} points"
                   + (f", best {best['microgravity_time_s']:.3f} s at {best['value']:g}" if best else ", none feasible"))
     return [csv_path, png_path]
 
@@ -72,7 +81,7 @@ def size_command(
             "--plot", dir_okay=False, help="PNG of altitude, speed and thrust against time; "
                                            "default OUT/trajectory.png.")] = None,
         sweep: Annotated[Optional[str], typer.Option(
-            "--sweep", help="Trade study NAME=LO:HI:N in the number's own SI unit, e.g. airframe.mass_kg=5:20:16 "
+            "--sweep", callback=sweep_spec(10_000, _POINT_S), help="Trade study NAME=LO:HI:N in the number's own SI unit, e.g. airframe.mass_kg=5:20:16 "
                             "(N values from LO to HI); writes OUT/sweep_NAME.csv and .png.")] = None,
         step_s: Annotated[float, typer.Option("--step-s", help="RK4 integration step (s).", min=1e-4,
                                               max=0.1)] = 0.01,
@@ -88,20 +97,27 @@ def size_command(
     json = json if json is not None else out / "size.json"
     profiles = profiles if profiles is not None else out / "profiles.csv"
     plot = plot if plot is not None else out / "trajectory.png"
-    refuse_overwrite_input([vehicle], [json, profiles, plot])
+    outputs = [("--json", json), ("--profiles", profiles), ("--plot", plot)]
+    if sweep is not None:
+        from zgtool.sizing.sweep import parse_sweep
+
+        csv_path, png_path = _sweep_paths(out, parse_sweep(sweep, veh).name)
+        outputs += [("--sweep CSV", csv_path), ("--sweep figure", png_path)]
+    check_outputs([vehicle, *vehicle_inputs(veh)], outputs)
     report = size(veh, sweep=sweep, step_s=step_s)
     d = report.result.to_dict()
-    console.print(_table(d, f"zgtool size: {veh.source}"))
+    console.print(_table(d, f"zgtool size: {escape(veh.source)}"))
     write_text(profiles, report.result.to_pandas().to_csv(index=False))
     plot_trajectory(report.result, plot)
     written = [json, profiles, plot]
     if report.sweep is not None:
-        written += _write_sweep(report.sweep, out, vehicle, d["vacuum_limit_s"])
+        written += _write_sweep(report.sweep, out, d["vacuum_limit_s"])
     write_json_opt(json, report.to_dict())
     findings = report.result.findings()
     for line in findings:
-        console.print(f"[bold red]{line}[/]" if line.startswith("requirement") else f"[yellow]warning: {line}[/]")
+        text = escape(line)
+        console.print(f"[bold red]{text}[/]" if line.startswith("requirement") else f"[yellow]warning: {text}[/]")
     if not any(f.startswith("requirement") for f in findings):
         console.print(f"requirements met: {d['microgravity_time_s']:.2f} s of microgravity (4 s and 5 s asked), "
                       f"mass {d['mass_kg']:g} kg (limit {d['mass_limit_kg']:g} kg)")
-    console.print("wrote " + ", ".join(str(p) for p in written))
+    console.print("wrote " + escape(", ".join(str(p) for p in written)))

@@ -7,10 +7,16 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
-                               refuse_overwrite_input, write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded, count, seed as seed_check
+
+#: Wall time of one bootstrap refit (s), measured on a 2-core machine with a short sweep
+#: (benchmarks/bench_sysid_servo.py scale); long sweeps cost more, so the estimate is a floor.
+_REFIT_S = 0.1
 
 
 class TimeUnit(str, Enum):
@@ -36,20 +42,23 @@ def servo_command(
     command_col: Annotated[Optional[str], typer.Option(help="Command column: name or 0-based index.")] = None,
     position_col: Annotated[Optional[str], typer.Option(help="Position column: name or 0-based index.")] = None,
     time_unit: Annotated[TimeUnit, typer.Option(help="Unit of the time column.")] = TimeUnit.s,
-    command_scale: Annotated[float, typer.Option(help="Microseconds per command unit (e.g. 10.311 "
+    command_scale: Annotated[float, typer.Option(callback=bounded(1e-9, 1e9), help="Microseconds per command unit (e.g. 10.311 "
                                                  "us/deg for Arduino Servo.write).")] = 1.0,
-    position_scale: Annotated[float, typer.Option(help="Microseconds per position unit (per rate "
+    position_scale: Annotated[float, typer.Option(callback=bounded(-1e9, 1e9), help="Microseconds per position unit (per rate "
                                                   "unit x s with --position-rate).")] = 1.0,
     position_rate: Annotated[bool, typer.Option("--position-rate", help="The position column is a "
                                                 "rate (unit/s, e.g. a gyro): integrate it; a drift "
                                                 "(us/s) is then fitted too.")] = False,
-    start_s: Annotated[Optional[float], typer.Option(help="Use data from this time (s) on.")] = None,
-    end_s: Annotated[Optional[float], typer.Option(help="Use data up to this time (s).")] = None,
+    start_s: Annotated[Optional[float], typer.Option(callback=bounded(-1e12, 1e12), help="Use data from this time (s) on.")] = None,
+    end_s: Annotated[Optional[float], typer.Option(callback=bounded(-1e12, 1e12), help="Use data up to this time (s).")] = None,
     gap_s: Annotated[Optional[float], typer.Option(help="A time step longer than this (s) is a gap "
-                                                   "(default: 5 median steps).", min=0.0)] = None,
+                                                   "(default: 5 median steps).",
+                                                   callback=bounded(0.0, 1e6, lo_open=True))] = None,
     bootstrap: Annotated[int, typer.Option(help="Moving-block bootstrap refits for the standard "
-                                           "errors (0: HAC sandwich from the Jacobian).", min=0)] = 0,
-    seed: Annotated[int, typer.Option(help="Seed of the bootstrap's random generator.")] = 0,
+                                           "errors (0: HAC sandwich from the Jacobian).",
+                                           callback=count(100_000, _REFIT_S, "bootstrap refits"))] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the bootstrap's random generator (>= 0).",
+                                      callback=seed_check)] = 0,
     plot: Annotated[Optional[Path], typer.Option(help="Write the Bode/coherence and time-overlay "
                                                  "figure here (.png, .svg, .pdf).", dir_okay=False)] = None,
     vehicle: VehicleOpt = None,
@@ -63,12 +72,12 @@ def servo_command(
 
     from zgtool.sysid.servo import identify_servo, load_servo_data
 
-    refuse_overwrite_input([sweep], [json, plot])
     if plot is not None:
         from zgtool.sysid.servo_plot import check_figure_path
 
         check_figure_path(plot)
     veh = load_vehicle_opt(vehicle)
+    check_outputs([sweep, vehicle, *vehicle_inputs(veh)], [("--json", json), ("--plot", plot)])
     data = load_servo_data(sweep, rotor=rotor, time_col=time_col, command_col=command_col,
                            position_col=position_col, time_unit=time_unit.value,
                            command_scale=command_scale, position_scale=position_scale,
@@ -82,13 +91,13 @@ def servo_command(
         from zgtool.sysid.servo_plot import plot_servo_fit
 
         plot_servo_fit(plot, est)
-        console.print(f"figure: {plot}")
+        console.print(f"figure: {escape(str(plot))}")
     write_json_opt(json, fit.to_dict())
 
 
 def _render(fit, veh) -> None:
     vehicle_values = {"time_constant_s": veh.servo.time_constant_s, "deadband_us": veh.servo.deadband_us}
-    table = Table(title=f"Servo identification: {fit.data_summary['source']}")
+    table = Table(title=f"Servo identification: {escape(str(fit.data_summary['source']))}")
     for col in ("parameter", "value", "std. error", "95 % interval", "vehicle"):
         table.add_column(col, justify="left" if col == "parameter" else "right")
     for row in fit.to_pandas().itertuples():

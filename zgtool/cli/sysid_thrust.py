@@ -7,10 +7,12 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, refuse_overwrite_input,
-                               write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded
 
 
 class ThrustUnit(str, Enum):
@@ -101,7 +103,7 @@ def thrust_command(
         torque_unit: Annotated[TorqueUnit, typer.Option(
             "--torque-unit", help="Unit of the torque column: N m, N mm, kgf cm, ozf in.")] = TorqueUnit.Nm,
         settle_s: Annotated[float, typer.Option(
-            "--settle-s", min=0.0, help="Time series: seconds dropped after every command step before averaging.")] = 1.0,
+            "--settle-s", callback=bounded(0.0, 3600.0), help="Time series: seconds dropped after every command step before averaging.")] = 1.0,
         folds: Annotated[int, typer.Option("--folds", min=2, max=20, help="K of the K-fold cross-validation.")] = 5,
 ) -> None:
     """Fit the static thrust (and torque) curve of one rotor against servo command, choose the model
@@ -111,15 +113,23 @@ def thrust_command(
     from zgtool.sysid.thrust import identify_thrust
     from zgtool.sysid.thrust_plot import plot_thrust
 
+    if no_plot and plot is not None:
+        raise typer.BadParameter("--plot and --no-plot contradict each other", param_hint="--plot")
     if not no_plot and plot is None:
         plot = json.with_suffix(".png") if json is not None else Path("reports/sysid_thrust") / f"{stand.stem}.png"
-    refuse_overwrite_input([stand, vehicle], [json, inverse, fit_out, None if no_plot else plot])
+    if plot is not None and not no_plot:
+        from zgtool.sysid.servo_plot import check_figure_path
+
+        check_figure_path(plot)
     veh = load_vehicle_opt(vehicle)
+    check_outputs([stand, vehicle, *vehicle_inputs(veh)],
+                  [("--json", json), ("--inverse", inverse), ("--fit-out", fit_out),
+                   ("--plot", None if no_plot else plot)])
     ident = identify_thrust(stand, folds=folds, vehicle=veh, command_col=command_col, thrust_col=thrust_col,
                             torque_col=torque_col, rpm_col=rpm_col, time_col=time_col,
                             thrust_unit=thrust_unit.value, torque_unit=torque_unit.value, settle_s=settle_s)
     d = ident.to_dict()
-    console.print(_summary(d, f"zgtool sysid thrust: {stand}"))
+    console.print(_summary(d, f"zgtool sysid thrust: {escape(str(stand))}"))
     console.print(_cv_table(d["cv_scores"]))
     if inverse is not None:
         write_text(inverse, ident.inverse_csv)
@@ -131,4 +141,4 @@ def thrust_command(
     for label, path in (("inverse", inverse), ("fit file", fit_out), ("figure", None if no_plot else plot),
                         ("json", json)):
         if path is not None:
-            console.print(f"wrote {label}: {path}")
+            console.print(f"wrote {label}: {escape(str(path))}")

@@ -7,10 +7,12 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, refuse_overwrite_input, \
-    write_json_opt
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import RunFolder, check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded
 
 
 def register(app) -> None:
@@ -38,6 +40,15 @@ def _tables(result) -> tuple[Table, Table]:
     return gains, perf
 
 
+def _below_nyquist(veh, **cutoffs_hz: float) -> None:
+    """A digital filter's cutoff lies below the Nyquist frequency of the rate it runs at (the IMU's)."""
+    nyquist_hz = veh.imu.rate_hz / 2
+    for name, value in cutoffs_hz.items():
+        if value >= nyquist_hz:
+            raise typer.BadParameter(f"must be below the IMU's Nyquist frequency {nyquist_hz:g} Hz "
+                                     f"(imu.rate_hz / 2), got {value:g}", param_hint="--" + name.replace("_", "-"))
+
+
 @handle_errors
 def tune_command(
         vehicle: VehicleOpt = None,
@@ -45,19 +56,19 @@ def tune_command(
         plot_dir: Annotated[Path, typer.Option("--plot-dir", file_okay=False,
                                                help="Folder for the Bode and step-response PNGs.")] = Path("reports/tune"),
         no_plots: Annotated[bool, typer.Option("--no-plots", help="Write no figures.")] = False,
-        phase_margin_deg: Annotated[float, typer.Option("--phase-margin-deg", help="Minimum phase margin (deg).")] = 45.0,
-        gain_margin_db: Annotated[float, typer.Option("--gain-margin-db", help="Minimum gain margin (dB).")] = 6.0,
+        phase_margin_deg: Annotated[float, typer.Option("--phase-margin-deg", callback=bounded(0, 90, hi_open=True), help="Minimum phase margin (deg).")] = 45.0,
+        gain_margin_db: Annotated[float, typer.Option("--gain-margin-db", callback=bounded(0, 60), help="Minimum gain margin (dB).")] = 6.0,
         rate_crossover_hz: Annotated[Optional[float], typer.Option(
-            "--rate-crossover-hz", help="Rate-loop crossover (Hz); default: as high as the servo allows.")] = None,
+            "--rate-crossover-hz", callback=bounded(0, 1e3, lo_open=True), help="Rate-loop crossover (Hz); default: as high as the servo allows.")] = None,
         angle_ratio: Annotated[float, typer.Option(
-            "--angle-ratio", help="Maximum angle crossover / rate crossover (dimensionless).")] = 1.0 / 3.0,
-        rate_overshoot_pct: Annotated[float, typer.Option("--rate-overshoot-pct",
+            "--angle-ratio", callback=bounded(0, 1, lo_open=True, hi_open=True), help="Maximum angle crossover / rate crossover (dimensionless).")] = 1.0 / 3.0,
+        rate_overshoot_pct: Annotated[float, typer.Option("--rate-overshoot-pct", callback=bounded(0, 100),
                                                           help="Maximum rate step overshoot (%).")] = 35.0,
-        angle_overshoot_pct: Annotated[float, typer.Option("--angle-overshoot-pct",
+        angle_overshoot_pct: Annotated[float, typer.Option("--angle-overshoot-pct", callback=bounded(0, 100),
                                                            help="Maximum angle step overshoot (%).")] = 20.0,
-        derivative_cutoff_hz: Annotated[float, typer.Option("--derivative-cutoff-hz",
+        derivative_cutoff_hz: Annotated[float, typer.Option("--derivative-cutoff-hz", callback=bounded(0, 1e4, lo_open=True),
                                                             help="PID derivative filter cutoff (Hz).")] = 20.0,
-        accel_filter_hz: Annotated[float, typer.Option("--accel-filter-hz",
+        accel_filter_hz: Annotated[float, typer.Option("--accel-filter-hz", callback=bounded(0, 1e4, lo_open=True),
                                                        help="Accelerometer low-pass of the 0-g loop (Hz).")] = 5.0,
 ) -> None:
     """Tune the cascaded attitude PID (rate loop first, then the angle loop around it, for roll,
@@ -67,17 +78,19 @@ def tune_command(
     Specifications that cannot be met are refused with the limiting reason."""
     from zgtool.tuning.tune import TuneSpec, tune
 
-    refuse_overwrite_input([vehicle], [json])
+    veh = load_vehicle_opt(vehicle)
+    check_outputs([vehicle, *vehicle_inputs(veh)], [("--json", json)],
+                  [RunFolder("--plot-dir", None if no_plots else plot_dir, whole=False)])
+    _below_nyquist(veh, derivative_cutoff_hz=derivative_cutoff_hz, accel_filter_hz=accel_filter_hz)
     spec = TuneSpec(phase_margin_deg=phase_margin_deg, gain_margin_db=gain_margin_db,
                     rate_crossover_hz=rate_crossover_hz, angle_ratio_max=angle_ratio,
                     rate_overshoot_pct=rate_overshoot_pct, angle_overshoot_pct=angle_overshoot_pct,
                     derivative_cutoff_hz=derivative_cutoff_hz, accel_filter_hz=accel_filter_hz)
-    veh = load_vehicle_opt(vehicle)
     result = tune(veh, spec)
     for table in _tables(result):
         console.print(table)
     d = result.to_dict()
-    console.print(d["coast_yaw_note"])
+    console.print(escape(d["coast_yaw_note"]))
     console.print(f"vertical_accel: steady error {d['vertical_accel']['ramp_error_per_mps3_s']:.4f} m/s^2 "
                   "per m/s^3 of drag-change ramp")
     write_json_opt(json, d)
@@ -85,4 +98,4 @@ def tune_command(
         from zgtool.tuning.plots import write_figures
 
         paths = write_figures(result, plot_dir, veh)
-        console.print(f"wrote {len(paths)} figures to {plot_dir}")
+        console.print(f"wrote {len(paths)} figures to {escape(str(plot_dir))}")

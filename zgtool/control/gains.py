@@ -9,11 +9,33 @@ Position loops (hold and re-centering) are fixed in ``zgtool.flight.controller``
 
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from zgtool.errors import ZgtoolError
+
+#: Largest gain accepted: the biggest tuned gain of the reference vehicle is ~15; 1e6 leaves room
+#: for any vehicle while keeping the controller's products finite (a 1e308 gain overflows).
+MAX_GAIN = 1e6
+#: Filter cutoffs (Hz): above zero and, so the discrete filters stay stable at any IMU rate
+#: zgtool accepts, at most this (the vehicle's Nyquist limit is checked where the rate is known).
+MAX_CUTOFF_HZ = 1e4
+
+#: The keys of the file `zgtool tune --json` writes (SPEC 5); those not read here are reports.
+_TOP_KEYS = ("roll", "pitch", "yaw", "vertical_accel", "derivative_cutoff_hz", "accel_filter_hz",
+             "servo_limit_hz", "operating_points", "coast_yaw_note", "spec")
+_AXIS_KEYS = ("rate", "angle", "phase_margin_deg", "gain_margin_db", "crossover_hz", "disk_margin",
+              "rise_time_s", "overshoot_pct", "settling_time_s", "loops")
+_VERTICAL_KEYS = ("kp", "ki", "kd", "loop", "ramp_error_per_mps3_s")
+_PID_KEYS = ("kp", "ki", "kd")
+
+
+def _shown(value) -> str:
+    """A number as it is; anything else by its JSON type only (messages never quote file content)."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return f"{value:g}"
+    return {str: "a string", list: "a list", dict: "an object", bool: "true/false"}.get(type(value), "null")
 
 
 @dataclass(frozen=True)
@@ -25,8 +47,9 @@ class Pid:
     def __post_init__(self):
         for name in ("kp", "ki", "kd"):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or value != value or value < 0:
-                raise ZgtoolError(f"gain {name}: must be a number >= 0, got {value!r}")
+            if (isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value)
+                    or not 0 <= value <= MAX_GAIN):
+                raise ZgtoolError(f"gain {name}: must be a number in [0, {MAX_GAIN:g}], got {_shown(value)}")
 
 
 @dataclass(frozen=True)
@@ -52,39 +75,65 @@ class GainSet:
         return d
 
 
-def gains_from_mapping(doc: dict, source: str) -> GainSet:
-    """Read the gain keys of a `zgtool tune` JSON (other keys, e.g. margins, are ignored)."""
-    def pid(where: str, obj) -> Pid:
-        if not isinstance(obj, dict):
-            raise ZgtoolError(f"{source}: field '{where}': must be an object with kp, ki, kd")
-        try:
-            return Pid(**{k: obj[k] for k in ("kp", "ki", "kd") if k in obj})
-        except TypeError:
-            raise ZgtoolError(f"{source}: field '{where}': needs kp (and optionally ki, kd)") from None
-        except ZgtoolError as exc:
-            raise ZgtoolError(f"{source}: field '{where}': {exc}") from None
+def _refuse_unknown(source: str, where: str, obj: dict, known) -> None:
+    unknown = sorted(set(obj) - set(known))
+    if unknown:
+        prefix = f"{where}.{unknown[0]}" if where else unknown[0]
+        raise ZgtoolError(f"{source}: field '{prefix}': unknown key; known: {', '.join(known)}")
 
+
+def _pid(source: str, where: str, obj, known=_PID_KEYS) -> Pid:
+    if not isinstance(obj, dict):
+        raise ZgtoolError(f"{source}: field '{where}': must be an object with kp, ki, kd")
+    _refuse_unknown(source, where, obj, known)
+    if "kp" not in obj:
+        raise ZgtoolError(f"{source}: field '{where}': needs kp (and optionally ki, kd)")
+    try:
+        return Pid(**{k: obj[k] for k in _PID_KEYS if k in obj})
+    except ZgtoolError as exc:
+        raise ZgtoolError(f"{source}: field '{where}': {exc}") from None
+
+
+def _cutoff(source: str, doc: dict, key: str) -> dict:
+    if key not in doc:
+        return {}
+    value = doc[key]
+    if (isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value)
+            or not 0 < value <= MAX_CUTOFF_HZ):
+        raise ZgtoolError(f"{source}: field '{key}': must be a number in (0, {MAX_CUTOFF_HZ:g}] Hz, "
+                          f"got {_shown(value)}")
+    return {key: float(value)}
+
+
+def gains_from_mapping(doc, source: str) -> GainSet:
+    """Read the gain keys of a `zgtool tune` JSON; its report keys (margins, ...) are known and
+    skipped, any other key is refused (a typo must not leave a gain at its default)."""
+    if not isinstance(doc, dict):
+        raise ZgtoolError(f"{source}: must be a JSON object (the file `zgtool tune --json` writes), "
+                          f"got {type(doc).__name__}")
+    _refuse_unknown(source, "", doc, _TOP_KEYS)
     axes = {}
     for axis in ("roll", "pitch", "yaw"):
         if axis not in doc:
             raise ZgtoolError(f"{source}: field '{axis}': missing")
-        axes[axis] = AxisGains(rate=pid(f"{axis}.rate", doc[axis].get("rate")),
-                               angle=pid(f"{axis}.angle", doc[axis].get("angle")))
+        table = doc[axis]
+        if not isinstance(table, dict):
+            raise ZgtoolError(f"{source}: field '{axis}': must be an object with rate and angle")
+        _refuse_unknown(source, axis, table, _AXIS_KEYS)
+        axes[axis] = AxisGains(rate=_pid(source, f"{axis}.rate", table.get("rate")),
+                               angle=_pid(source, f"{axis}.angle", table.get("angle")))
     if "vertical_accel" not in doc:
         raise ZgtoolError(f"{source}: field 'vertical_accel': missing")
-    extra = {k: float(doc[k]) for k in ("derivative_cutoff_hz", "accel_filter_hz") if k in doc}
-    return GainSet(**axes, vertical_accel=pid("vertical_accel", doc["vertical_accel"]), source=source, **extra)
+    vertical = _pid(source, "vertical_accel", doc["vertical_accel"], _VERTICAL_KEYS)
+    extra = {**_cutoff(source, doc, "derivative_cutoff_hz"), **_cutoff(source, doc, "accel_filter_hz")}
+    return GainSet(**axes, vertical_accel=vertical, source=source, **extra)
 
 
 def load_gains(path: str | Path) -> GainSet:
+    from zgtool.io.structured import read_json
+
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ZgtoolError(f"{path}: no such gains file") from None
-    except json.JSONDecodeError as exc:
-        raise ZgtoolError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
-    return gains_from_mapping(doc, str(path))
+    return gains_from_mapping(read_json(path, "gains file"), str(path))
 
 
 def loop_shaping_gains(vehicle) -> GainSet:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
@@ -36,29 +35,43 @@ class Dispersions:
 
 
 def load_dispersions(path: str | Path | None = None) -> Dispersions:
+    """The dispersion TOML: one [dispersion] table of sigmas (every key, each a finite number >= 0)
+    and an optional [faults] table; unknown sections and keys are refused (a typo would leave a
+    spread silently at its default)."""
+    from zgtool.io.structured import read_toml, refuse_unknown_keys
+
     src = Path(str(resources.files("zgtool.sim") / "dispersions.toml")) if path is None else Path(path)
-    try:
-        doc = tomllib.loads(src.read_text())
-    except FileNotFoundError:
-        raise ZgtoolError(f"{src}: no such dispersion file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ZgtoolError(f"{src}: not valid TOML: {exc}") from None
-    table = doc.get("dispersion", {})
-    values = {}
-    for key in _DISPERSION_KEYS:
-        v = table.get(key)
-        if not isinstance(v, int | float) or isinstance(v, bool) or v < 0:
-            raise ZgtoolError(f"{src}: [dispersion] {key}: must be a number >= 0, got {v!r}")
-        values[key] = float(v)
-    faults = doc.get("faults", {})
-    kinds = tuple(faults.get("kinds", FAULT_KINDS))
+    doc = read_toml(src, "dispersion file")
+    refuse_unknown_keys(f"{src}:", doc, ("dispersion", "faults"))
+    table, faults = doc.get("dispersion", {}), doc.get("faults", {})
+    for name, value in (("dispersion", table), ("faults", faults)):
+        if not isinstance(value, dict):
+            raise ZgtoolError(f"{src}: [{name}]: must be a table, got {type(value).__name__}")
+    refuse_unknown_keys(f"{src}: [dispersion]", table, _DISPERSION_KEYS)
+    refuse_unknown_keys(f"{src}: [faults]", faults, ("kinds", "window_s"))
+    values = {key: _sigma(src, key, table.get(key)) for key in _DISPERSION_KEYS}
+    kinds = faults.get("kinds", list(FAULT_KINDS))
+    if not isinstance(kinds, list) or not kinds or not all(isinstance(k, str) for k in kinds):
+        raise ZgtoolError(f"{src}: [faults] kinds: needs a non-empty list of names from {', '.join(FAULT_KINDS)}")
     bad = [k for k in kinds if k not in FAULT_KINDS]
     if bad:
         raise ZgtoolError(f"{src}: [faults] kinds: unknown kind '{bad[0]}'")
     window = faults.get("window_s", [6.0, 20.0])
-    if len(window) != 2 or not 0 <= window[0] < window[1]:
-        raise ZgtoolError(f"{src}: [faults] window_s: needs [start, end] with 0 <= start < end")
-    return Dispersions(**values, fault_kinds=kinds, fault_window_s=(float(window[0]), float(window[1])))
+    if (not isinstance(window, list) or len(window) != 2 or not all(_is_number(w) for w in window)
+            or not 0 <= window[0] < window[1] < math.inf):
+        raise ZgtoolError(f"{src}: [faults] window_s: needs [start, end] in s with 0 <= start < end")
+    return Dispersions(**values, fault_kinds=tuple(kinds), fault_window_s=(float(window[0]), float(window[1])))
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _sigma(src: Path, key: str, value) -> float:
+    # relative sigmas above 1 would draw negative masses even truncated at 3 sigma
+    if not _is_number(value) or value < 0 or value > 1e3:
+        raise ZgtoolError(f"{src}: [dispersion] {key}: must be a finite number in [0, 1000], got {value!r}")
+    return float(value)
 
 
 def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generator, random_fault: bool):

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 import typing
 from importlib import resources
 from pathlib import Path
 
 from zgtool.errors import ZgtoolError
+from zgtool.io.structured import read_toml
 from zgtool.models.thrust_curve import ThrustCurveFit
 from zgtool.sysid.thrust import fit_stand_file_cached
 from zgtool.vehicle.params import (Airframe, Geofence, Imu, Mission, PayloadAccelerometer, Rotor, Servo,
@@ -27,6 +27,19 @@ KNOWN_EFFECTS = ("rotor_inflow", "ground_effect", "body_drag", "rotor_speed_droo
 
 _PATH_KEYS = ("stand_csv", "fit_json")
 
+#: [effects.NAME] parameter -> (lo, hi): generous physical bounds that keep the plant's arithmetic
+#: finite (the parameters' meaning and defaults: zgtool.dynamics.effects.EFFECT_PARAMETERS).
+EFFECT_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "rotor_inflow": {"climb_slope_n_per_mps": (-1e3, 1e3), "vortex_ring_loss": (0.0, 1.0)},
+    "ground_effect": {"strength": (0.0, 10.0)},
+    "body_drag": {"drag_coefficient_factor": (0.0, 100.0), "lateral_drag_factor": (0.0, 100.0)},
+    "rotor_speed_droop": {"fraction_per_kj": (0.0, 1.0)},
+    "servo_lag": {"time_constant_s": (1e-4, 100.0)},
+    "servo_deadband": {"deadband_us": (0.0, 1e4)},
+    "actuator_delay": {"delay_s": (0.0, 10.0)},
+    "accel_bias": {f"bias_{axis}_mps2": (-1e3, 1e3) for axis in "xyz"},
+}
+
 
 def reference_vehicle_path() -> Path:
     """The TOML of the built-in reference vehicle, shipped inside the package."""
@@ -37,13 +50,7 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     """Load and validate a vehicle file; ``None`` gives the built-in reference vehicle."""
     builtin = path is None
     path = reference_vehicle_path() if builtin else Path(path)
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ZgtoolError(f"{path}: no such vehicle file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ZgtoolError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, "vehicle file")
     try:
         return vehicle_from_mapping(doc, base_dir=path.parent,
                                     source="<built-in reference vehicle>" if builtin else str(path))
@@ -75,7 +82,11 @@ def resolve_thrust_curve(spec: ThrustCurveSpec) -> ThrustCurveSpec:
     if spec.curve is not None:
         return spec
     if spec.fit_json is not None:
-        curve = ThrustCurveFit.from_json(spec.fit_json)
+        try:
+            curve = ThrustCurveFit.from_json(spec.fit_json)
+        except (UnicodeDecodeError, RecursionError, ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise ZgtoolError(f"[thrust_curve] fit_json: {spec.fit_json}: not a fit file written by "
+                              f"`zgtool sysid thrust --fit-out` ({type(exc).__name__})") from None
     else:
         curve = fit_stand_file_cached(spec.stand_csv)
     return dataclasses.replace(spec, curve=curve)
@@ -104,6 +115,8 @@ def _coerce(section: str, name: str, hint, value, base_dir: Path):
     if name in _PATH_KEYS:
         if not isinstance(value, str):
             raise ZgtoolError(f"{where}: must be a path string, got {type(value).__name__}")
+        if "\x00" in value:
+            raise ZgtoolError(f"{where}: the path holds a NUL character")
         path = (base_dir / value).resolve()
         if not path.is_file():
             raise ZgtoolError(f"{where}: file {path} does not exist")
@@ -148,5 +161,17 @@ def _effects(table) -> dict:
             raise ZgtoolError(f"[effects.{name}]: unknown effect; known: {', '.join(KNOWN_EFFECTS)}")
         if not isinstance(params, dict):
             raise ZgtoolError(f"[effects.{name}] must be a table of parameters")
-        out[name] = {k: _number(f"[effects.{name}] {k}", v) for k, v in params.items()}
+        out[name] = {k: _effect_number(name, k, v) for k, v in params.items()}
     return out
+
+
+def _effect_number(effect: str, key: str, value) -> float:
+    where = f"[effects.{effect}] {key}"
+    ranges = EFFECT_RANGES[effect]
+    if key not in ranges:
+        raise ZgtoolError(f"{where}: unknown parameter; known: {', '.join(ranges)}")
+    value = _number(where, value)
+    lo, hi = ranges[key]
+    if not lo <= value <= hi:
+        raise ZgtoolError(f"{where}: must be in [{lo:g}, {hi:g}], got {value:g}")
+    return value

@@ -38,6 +38,22 @@ def _non_negative(section: str, **values: float) -> None:
         _check(section, name, value >= 0, f"must be >= 0, got {value}")
 
 
+def _within(section: str, **ranges: tuple[float, float, float]) -> None:
+    """``name=(value, lo, hi)``: lo <= value <= hi. The bounds are generous physical limits (far
+    outside any multirotor that flies) whose job is to keep the arithmetic finite: a 1e200 m
+    rotor or a 1e-300 s servo lag overflows or divides by zero deep in the models."""
+    for name, (value, lo, hi) in ranges.items():
+        _check(section, name, lo <= value <= hi, f"must be in [{lo:g}, {hi:g}], got {value:g}")
+
+
+def _whole_microseconds(section: str, rate_hz: float) -> None:
+    """A sensor period is a whole number of microseconds: ULog timestamps are integer us (SPEC
+    4.2) and the flight computer steps on them; 333 Hz (3003.003 us) cannot be logged or flown."""
+    period_us = 1e6 / rate_hz
+    _check(section, "rate_hz", abs(period_us - round(period_us)) < 1e-6,
+           f"{rate_hz:g} Hz has a period of {period_us:.4f} us, not a whole number of microseconds")
+
+
 @dataclass(frozen=True)
 class Airframe:
     mass_kg: float
@@ -57,6 +73,12 @@ class Airframe:
                       air_brake_drag_coefficient=self.air_brake_drag_coefficient)
         _check("airframe", "inertia_kg_m2", len(self.inertia_kg_m2) == 3 and min(self.inertia_kg_m2) > 0,
                f"needs three values > 0, got {list(self.inertia_kg_m2)}")
+        _within("airframe", mass_kg=(self.mass_kg, 1e-3, 1e4), arm_x_m=(self.arm_x_m, 1e-3, 100.0),
+                arm_y_m=(self.arm_y_m, 1e-3, 100.0), planform_area_m2=(self.planform_area_m2, 1e-6, 1e4),
+                drag_coefficient=(self.drag_coefficient, 0.0, 10.0),
+                lateral_drag_area_m2=(self.lateral_drag_area_m2, 0.0, 1e4),
+                air_brake_drag_coefficient=(self.air_brake_drag_coefficient, 0.0, 10.0),
+                inertia_kg_m2=(max(self.inertia_kg_m2), 0.0, 1e6))
         ixx, iyy, izz = self.inertia_kg_m2
         # Triangle inequality of principal moments: any real rigid body satisfies it.
         _check("airframe", "inertia_kg_m2", ixx + iyy >= izz and iyy + izz >= ixx and ixx + izz >= iyy,
@@ -80,6 +102,8 @@ class Rotor:
         _check("rotor", "spin", len(self.spin) == 4 and all(s in (1, -1) for s in self.spin),
                f"needs four values, each +1 or -1, got {list(self.spin)}")
         _check("rotor", "spin", sum(self.spin) == 0, "needs two rotors of each direction")
+        _within("rotor", diameter_m=(self.diameter_m, 1e-3, 50.0), speed_rpm=(self.speed_rpm, 1.0, 1e6),
+                blades=(self.blades, 1, 20), max_shaft_power_w=(self.max_shaft_power_w, 1e-3, 1e8))
 
     @property
     def disk_area_m2(self) -> float:
@@ -104,6 +128,11 @@ class Servo:
                   us_per_rad=self.us_per_rad, max_deflection_rad=self.max_deflection_rad,
                   pitch_per_deflection=self.pitch_per_deflection)
         _non_negative("servo", deadband_us=self.deadband_us)
+        # tau >= 0.1 ms: the plant integrates the lag at fixed steps of about a millisecond
+        _within("servo", time_constant_s=(self.time_constant_s, 1e-4, 100.0),
+                deadband_us=(self.deadband_us, 0.0, 1e4), neutral_us=(self.neutral_us, 1.0, 1e5),
+                us_per_rad=(self.us_per_rad, 1e-3, 1e8), max_deflection_rad=(self.max_deflection_rad, 1e-6, 3.15),
+                pitch_per_deflection=(self.pitch_per_deflection, 1e-6, 1e3))
 
     @property
     def max_deflection_us(self) -> float:
@@ -127,6 +156,7 @@ class ThrustCurveSpec:
 
     def __post_init__(self):
         _positive("thrust_curve", stand_air_density_kg_m3=self.stand_air_density_kg_m3)
+        _within("thrust_curve", stand_air_density_kg_m3=(self.stand_air_density_kg_m3, 1e-3, 10.0))
         _check("thrust_curve", "stand_csv", (self.stand_csv is None) != (self.fit_json is None),
                "give exactly one of stand_csv and fit_json")
 
@@ -141,6 +171,10 @@ class Imu:
         _non_negative("imu", accel_noise_density_mps2_rthz=self.accel_noise_density_mps2_rthz,
                       gyro_noise_density_radps_rthz=self.gyro_noise_density_radps_rthz)
         _positive("imu", rate_hz=self.rate_hz)
+        _within("imu", accel_noise_density_mps2_rthz=(self.accel_noise_density_mps2_rthz, 0.0, 10.0),
+                gyro_noise_density_radps_rthz=(self.gyro_noise_density_radps_rthz, 0.0, 10.0),
+                rate_hz=(self.rate_hz, 1.0, 1e5))
+        _whole_microseconds("imu", self.rate_hz)
 
     @property
     def accel_noise_sigma_mps2(self) -> float:
@@ -163,6 +197,9 @@ class PayloadAccelerometer:
     def __post_init__(self):
         _non_negative("payload_accelerometer", accel_noise_density_mps2_rthz=self.accel_noise_density_mps2_rthz)
         _positive("payload_accelerometer", rate_hz=self.rate_hz)
+        _within("payload_accelerometer", rate_hz=(self.rate_hz, 1.0, 1e5),
+                accel_noise_density_mps2_rthz=(self.accel_noise_density_mps2_rthz, 0.0, 10.0))
+        _whole_microseconds("payload_accelerometer", self.rate_hz)
 
     @property
     def accel_noise_sigma_mps2(self) -> float:
@@ -189,6 +226,11 @@ class Mission:
                       launch_altitude_m=self.launch_altitude_m, launch_speed_mps=self.launch_speed_mps,
                       countdown_s=self.countdown_s)
         _check_ceiling("mission", self.ceiling_m, self.ceiling_override)
+        # 11 km: the top of the ISA troposphere, where zgtool.atmosphere's one law ends
+        _within("mission", ceiling_m=(self.ceiling_m, 0.0, 11000.0),
+                microgravity_threshold_g=(self.microgravity_threshold_g, 0.0, 10.0),
+                required_duration_s=(self.required_duration_s, 0.0, 3600.0),
+                launch_speed_mps=(self.launch_speed_mps, 0.0, 1000.0), countdown_s=(self.countdown_s, 0.0, 3600.0))
         _check("mission", "park_altitude_m", self.park_altitude_m < self.apex_m,
                f"park altitude {self.park_altitude_m} m must be below the apex {self.apex_m} m")
         _check("mission", "launch_altitude_m", self.launch_altitude_m < self.apex_m,
@@ -214,6 +256,8 @@ class Geofence:
                   nominal_cone_base_radius_m=self.nominal_cone_base_radius_m)
         _non_negative("geofence", floor_m=self.floor_m)
         _check_ceiling("geofence", self.ceiling_m, self.ceiling_override)
+        _within("geofence", ceiling_m=(self.ceiling_m, 0.0, 11000.0), radius_m=(self.radius_m, 0.0, 1e5),
+                nominal_cone_base_radius_m=(self.nominal_cone_base_radius_m, 0.0, 1e5))
         _check("geofence", "floor_m", self.floor_m < self.ceiling_m, "must be below ceiling_m")
         _check("geofence", "nominal_cone_half_angle_deg", 0 <= self.nominal_cone_half_angle_deg < 45,
                f"must be in [0, 45) deg, got {self.nominal_cone_half_angle_deg}")
