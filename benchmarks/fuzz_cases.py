@@ -121,6 +121,8 @@ def build_overwrite(fuzz: Path, gains_json: Path) -> None:
         shutil.copy(real_base / "mission" / "flight.csv", ow / f"{name}.csv")
     (ow / "l18_link.json").symlink_to("l18.csv")
     os.link(ow / "l19.csv", ow / "l19_hard.json")
+    # the row names no input at v5b.png: made a hard link of the vehicle, it tests the inode check
+    os.link(ow / "v5b.toml", ow / "v5b.png")
     for name in ("s5", "s5b"):
         shutil.copy(real_base / "servo_sweep_small.csv", ow / f"{name}.csv")
     shutil.copy(gains_json, ow / "g8.json")

@@ -77,7 +77,7 @@ def check_outputs(inputs: Iterable, outputs: Sequence[tuple[str, object]],
         check_location(folder.label, folder.path, folder=True)
         if folder.whole:
             _refuse_inputs_inside(folder, ins)
-        outs += [(f"{folder.label} {folder.path}:", folder.path / name) for name in folder.names]
+        outs += [(folder.label, folder.path / name) for name in folder.names]
     seen: list[tuple[str, Path, Path, tuple[int, int] | None]] = []
     stdout_user = _stdout_output(outs)
     for label, raw in outs:
@@ -104,13 +104,11 @@ def check_outputs(inputs: Iterable, outputs: Sequence[tuple[str, object]],
 def _stdout_output(outs) -> str | None:
     """The label of the one output written to ``-``; the tables then go to stderr, so stdout
     carries the JSON alone (``zgtool vehicle --json - | jq``)."""
-    users = [label for label, raw in outs if raw is not None and str(raw) == "-"]
-    if not users:
-        return None
     from zgtool.cli.common import console
 
-    console.file = sys.stderr
-    return users[0]
+    users = [label for label, raw in outs if raw is not None and str(raw) == "-"]
+    console.file = sys.stderr if users else None   # None: rich's own, dynamic sys.stdout
+    return users[0] if users else None
 
 
 def _refuse_inputs_inside(folder: RunFolder, ins) -> None:
