@@ -201,6 +201,8 @@ def atomic_dir(target: str | Path, *, replace: bool = False) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)
         _publish_dir(tmp, target)
+    except ZgtoolError as exc:   # name the folder the user asked for, not the temporary one
+        raise ZgtoolError(str(exc).replace(str(tmp), str(target))) from None
     finally:
         _remove(tmp)
 

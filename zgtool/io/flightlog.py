@@ -34,6 +34,24 @@ REQUIRED_FOR = {
 }
 
 
+#: A logged attitude quaternion is a unit quaternion up to float32 rounding and filter drift; a
+#: norm outside [0.5, 2] (e.g. all zeros) is no rotation at all and would divide by zero downstream.
+_QUAT_NORM_RANGE = (0.5, 2.0)
+
+
+def _check_quaternion(source: str, chans: dict) -> None:
+    """Refuse a row whose quaternion is not a rotation (rows with a missing component are gaps,
+    handled by the readers of each purpose)."""
+    if not all(q in chans for q in QUAT):
+        return
+    norm = np.sqrt(sum(chans[q] ** 2 for q in QUAT))
+    lo, hi = _QUAT_NORM_RANGE
+    bad = np.flatnonzero(np.isfinite(norm) & ((norm < lo) | (norm > hi)))
+    if bad.size:
+        raise ZgtoolError(f"{source}: field 'q_w', row {bad[0] + 2}: quaternion norm {norm[bad[0]]:.3g} is not "
+                          f"a rotation (a unit quaternion is expected; {bad.size} such rows)")
+
+
 @dataclass(frozen=True, eq=False)
 class FlightLog:
     """A flight: ``t_s`` (strictly increasing, s) and float channels of the same length.
@@ -63,6 +81,7 @@ class FlightLog:
                 raise ZgtoolError(f"{self.source}: field '{name}': {arr.size} samples for {t.size} times")
             arr.flags.writeable = False
             chans[name] = arr
+        _check_quaternion(self.source, chans)
         object.__setattr__(self, "t_s", t)
         object.__setattr__(self, "channels", MappingProxyType(chans))
         if self.mode is not None:
