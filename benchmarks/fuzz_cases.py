@@ -48,6 +48,10 @@ ACCEPTS = {
 OWNERS = (("zgtool/io/csvlog.py", "theirs:tables"), ("zgtool/io/foreign_accel.py", "theirs:tables"),
           ("zgtool/sysid/stand_io.py", "theirs:tables"), ("zgtool/io/ulog", "theirs:ulog"),
           ("zgtool/report/", "theirs:report"), ("zgtool/diagnosis/", "theirs:diagnose"))
+#: Rows whose expectation cannot hold as written: the vehicle in names/r[/ names its stand as
+#: ../../base/thrust_stand.csv, which from that folder does not exist (the '/' in 'r[/a].toml'
+#: made a sub-folder), so a clean refusal naming the missing file is the right answer.
+CASE_DEFECTS = {"names/vehicle/1": "case: stand path", "names/sim/1": "case: stand path"}
 #: Case-id prefixes whose wrong exit 0 is a reader's (no traceback to point at the file).
 ID_OWNERS = (("csv/info/", "theirs:tables"), ("csv/report/", "theirs:report"), ("ulog/", "theirs:ulog"),
              ("mut/ulog/", "theirs:ulog"), ("cli/diagopt/nan_gyro", "theirs:diagnose"))
@@ -227,7 +231,8 @@ def run_case(row, scratch_parent: Path, gains_json: Path, timeout_s: float) -> O
                       len(lines) == 1, "Traceback (most recent" in stderr, modified, timed_out, seconds,
                       (lines[-1] if lines else "")[:110])
     if not outcome.passed:
-        outcome.owner = owner_of(case_id, stderr)
+        outcome.owner = CASE_DEFECTS.get(case_id) if outcome.observed == "refuse" else None
+        outcome.owner = outcome.owner or owner_of(case_id, stderr)
     shutil.rmtree(scratch, ignore_errors=True)
     return outcome
 
@@ -260,9 +265,10 @@ def summarize(outcomes: list[Outcome]) -> None:
     wrong_ok = sum(1 for o in outcomes if o.observed == "ok" and o.expected in ("refuse", "refuse_or_usage"))
     fails = [o for o in outcomes if not o.passed]
     mine = [o for o in fails if not o.owner]
+    defects = [o for o in fails if o.owner.startswith("case:")]
     print()
     print(f"cases {len(outcomes)}: pass {len(outcomes) - len(fails)}, fail {len(fails)} "
-          f"({len(mine)} not owned by another branch)")
+          f"({len(mine)} not owned by another branch, {len(defects)} case defects)")
     print("observed: " + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items())))
     print(f"wrong exit 0: {wrong_ok}; inputs modified: {sum(o.modified for o in outcomes)}")
     owners = Counter(o.owner or "fuzz" for o in fails)

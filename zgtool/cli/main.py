@@ -58,20 +58,6 @@ def _one_line_os_error(exc: OSError) -> int:
     return 1
 
 
-#: Commands that draw no figure: they stay free of matplotlib's import time.
-_NO_FIGURES = ("vehicle", "log", "--help", "--version")
-
-
-def _plain_text_figures(args: list[str]) -> None:
-    """Figure titles carry file names; a name such as ``m$\\foo$.csv`` would be parsed as
-    mathtext (and refused by matplotlib's parser). zgtool's figures use no mathtext, so it is off."""
-    if not args or args[0] in _NO_FIGURES:
-        return
-    import matplotlib
-
-    matplotlib.rcParams["text.parse_math"] = False
-
-
 def run() -> None:
     """Run the app and choose what reaches stderr.
 
@@ -82,7 +68,6 @@ def run() -> None:
     line where a library warns on its way to a refused result. Ctrl-C exits 130, SIGTERM 143,
     both after the temporary outputs are removed."""
     signal.signal(signal.SIGTERM, _on_sigterm)
-    _plain_text_figures(sys.argv[1:])
     with warnings.catch_warnings(record=True) as held:
         try:
             app()

@@ -22,7 +22,8 @@ def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | Non
     report, summary = replay_summary(read_log(log_path), vehicle)
     with atomic_dir(out_dir, replace=overwrite) as tmp:
         write_json(tmp / "replay.json", summary)
-        write_bytes(tmp / "replay.png", replay_figure(report, f"force replay of {log_path} ({vehicle.source})"))
+        title = f"force replay of {log_path} ({vehicle.source})".replace("$", r"\$")   # '$' is not mathtext
+        write_bytes(tmp / "replay.png", replay_figure(report, title))
     write_json_opt(json_path, summary)
     _print(summary, log_path)
     console.print(f"wrote {escape(str(out_dir))}/ (replay.json, replay.png)")

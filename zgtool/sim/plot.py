@@ -55,7 +55,7 @@ def mission_figure(log: FlightLog, threshold_g: float, path, title: str = "") ->
         ax.grid(True, alpha=0.3)
     handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.5) for c in MODE_COLOURS.values()]
     fig.legend(handles, list(MODE_COLOURS), loc="lower center", ncol=8, fontsize=8)
-    fig.suptitle(title or "zgtool simulate: microgravity mission")
+    fig.suptitle(title or "zgtool simulate: microgravity mission", parse_math=False)   # names may hold '$'
     fig.tight_layout(rect=(0, 0.03, 1, 0.97))
     write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     plt.close(fig)

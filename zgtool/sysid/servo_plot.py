@@ -43,7 +43,8 @@ def plot_servo_fit(path: str | Path, est) -> None:
     _time(ax_t, ax_z, ax_r, data, est.simulated_, fit)
     fig.suptitle(f"{Path(data.source).name}: tau = {fit.time_constant_s * 1e3:.1f} ms, "
                  f"deadband = {fit.deadband_us:.2f} us, gain = {fit.gain:.4f}, "
-                 f"delay = {fit.delay_s * 1e3:.2f} ms, NRMSE = {fit.fit_nrmse:.4f}")
+                 f"delay = {fit.delay_s * 1e3:.2f} ms, NRMSE = {fit.fit_nrmse:.4f}",
+                 parse_math=False)   # a file name may hold '$'; the title is plain text
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format=Path(path).suffix.lower().lstrip(".")))
     plt.close(fig)
 

@@ -81,7 +81,8 @@ def plot_thrust(ident: ThrustIdentification, path: str | Path) -> None:
     _residual_panel(axes[0, 1], ident)
     _inverse_panel(axes[1, 0], ident)
     _linearity_panel(axes[1, 1], ident)
-    fig.suptitle(f"static thrust curve: {Path(ident.stand.source).name}", fontsize=10)
+    fig.suptitle(f"static thrust curve: {Path(ident.stand.source).name}", fontsize=10,
+                 parse_math=False)   # a file name may hold '$'; the title is plain text
     fig.tight_layout()
     fmt = Path(path).suffix.lstrip(".") or "png"
     try:
