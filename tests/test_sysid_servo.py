@@ -267,7 +267,7 @@ def test_reference_sweeps_agree_with_each_other_and_the_seed(shared_dir):
 
 # ---------------------------------------------------------------------- real SG-90 step data (shared)
 
-SG90_OPTS = ["--time-col", "0", "--command-col", "1", "--position-col", "2", "--time-unit", "ms",
+SG90_OPTS = ["--time-col", "1", "--command-col", "2", "--position-col", "3", "--time-unit", "ms",
              "--command-scale", "10.311", "--position-scale", "10.311", "--position-rate", "--delay"]
 
 
@@ -332,7 +332,7 @@ def test_headerless_table_with_ms_and_rate(tmp_path):
     rate = np.gradient(y, t)          # a rate sensor; integrated back by the reader
     src = tmp_path / "bench.txt"
     src.write_text("\n".join(f"{1000 * a:.3f},{b:.0f},{c:.6f}" for a, b, c in zip(t, u, rate)) + "\n")
-    data = load_servo_data(src, time_col="0", command_col="1", position_col="2", time_unit="ms",
+    data = load_servo_data(src, time_col="1", command_col="2", position_col="3", time_unit="ms",
                            position_is_rate=True)
     assert data.position_from_rate and abs(data.t_s[-1] - t[-1]) < 1e-9
     fit = identify_servo(data).result_

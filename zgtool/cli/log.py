@@ -29,7 +29,8 @@ def _fmt(value, spec: str = ".4g") -> str:
 @log_app.command("info")
 @handle_errors
 def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None) -> None:
-    """Duration (s), sample rates (Hz) per channel and topic, channels present / incomplete /
+    """Duration (s), sample rates (Hz) per channel and topic, sample gaps (steps over 1.5x the
+    median interval: count, longest, time missing), channels present / incomplete /
     lacking per purpose (report, replay, diagnose, faults, geofence), modes with seconds spent in
     each, and for a ULog the topics read. Servo commands (us) are checked against the vehicle's
     command range."""
@@ -48,6 +49,13 @@ def info_command(file: LogArg, vehicle: VehicleOpt = None, json: JsonOpt = None)
         table.add_row(escape(c.name), escape(c.source), _fmt(c.rate_hz, ".1f"), f"{100 * c.valid_fraction:.1f}",
                       _fmt(c.first_s, ".3f"), _fmt(c.last_s, ".3f"))
     console.print(table)
+    g = s.gaps
+    if g.get("count"):
+        console.print(f"[yellow]sample gaps:[/yellow] {g['count']} (steps over {g['gap_factor']:g}x the median "
+                      f"{1e3 * g['median_step_s']:.3g} ms), longest {g['longest_s']:.3f} s, "
+                      f"{g['missing_s']:.3f} s missing in all")
+    else:
+        console.print("sample gaps: none")
     purposes = Table(title="Purposes (SPEC 4.1)")
     for col in ("purpose", "ready", "lacking", "incomplete (NaN)"):
         purposes.add_column(col)

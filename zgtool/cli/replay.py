@@ -15,15 +15,16 @@ def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | Non
     """The caller (simulate) has checked the outputs against the inputs (zgtool.cli.guards)."""
     from zgtool.diagnosis.plots import replay_figure
     from zgtool.diagnosis.replay import replay_summary
+    from zgtool.figures import save_figure
     from zgtool.io import read_log
-    from zgtool.io.atomic import atomic_dir, write_bytes, write_json
+    from zgtool.io.atomic import atomic_dir, write_json
 
     out_dir = Path(out_dir)
     report, summary = replay_summary(read_log(log_path), vehicle)
     with atomic_dir(out_dir, replace=overwrite) as tmp:
         write_json(tmp / "replay.json", summary)
         title = f"force replay of {log_path} ({vehicle.source})".replace("$", r"\$")   # '$' is not mathtext
-        write_bytes(tmp / "replay.png", replay_figure(report, title))
+        save_figure(replay_figure(report, title), tmp / "replay.png")
     write_json_opt(json_path, summary)
     _print(summary, log_path)
     console.print(f"wrote {escape(str(out_dir))}/ (replay.json, replay.png)")

@@ -38,9 +38,12 @@ def servo_command(
                                                  min=1, max=4)] = None,
     delay: Annotated[bool, typer.Option("--delay", help="Fit a pure delay (s, up to 0.5 s); without "
                                         "it the delay only moves within one sample period.")] = False,
-    time_col: Annotated[Optional[str], typer.Option(help="Time column: header name or 0-based index.")] = None,
-    command_col: Annotated[Optional[str], typer.Option(help="Command column: name or 0-based index.")] = None,
-    position_col: Annotated[Optional[str], typer.Option(help="Position column: name or 0-based index.")] = None,
+    time_col: Annotated[Optional[str], typer.Option(help="Time column: header name, or number counted "
+                                                    "from 1 (column 1 is the first).")] = None,
+    command_col: Annotated[Optional[str], typer.Option(help="Command column: header name, or number "
+                                                       "counted from 1.")] = None,
+    position_col: Annotated[Optional[str], typer.Option(help="Position column: header name, or number "
+                                                        "counted from 1.")] = None,
     time_unit: Annotated[TimeUnit, typer.Option(help="Unit of the time column.")] = TimeUnit.s,
     command_scale: Annotated[float, typer.Option(callback=bounded(1e-9, 1e9), help="Microseconds per command unit (e.g. 10.311 "
                                                  "us/deg for Arduino Servo.write).")] = 1.0,
@@ -73,9 +76,9 @@ def servo_command(
     from zgtool.sysid.servo import identify_servo, load_servo_data
 
     if plot is not None:
-        from zgtool.sysid.servo_plot import check_figure_path
+        from zgtool.figures import figure_format
 
-        check_figure_path(plot)
+        figure_format(plot)   # an unknown suffix is refused before any work
     veh = load_vehicle_opt(vehicle)
     check_outputs([sweep, vehicle, *vehicle_inputs(veh)], [("--json", json), ("--plot", plot)])
     data = load_servo_data(sweep, rotor=rotor, time_col=time_col, command_col=command_col,
@@ -88,9 +91,10 @@ def servo_command(
     fit = est.result_
     _render(fit, veh)
     if plot is not None:
-        from zgtool.sysid.servo_plot import plot_servo_fit
+        from zgtool.figures import save_figure
+        from zgtool.sysid.servo_plot import servo_figure
 
-        plot_servo_fit(plot, est)
+        save_figure(servo_figure(est), plot)
         console.print(f"figure: {escape(str(plot))}")
     write_json_opt(json, fit.to_dict())
 

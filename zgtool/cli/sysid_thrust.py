@@ -75,8 +75,9 @@ def _cv_table(scores: list[dict]) -> Table:
 
 @handle_errors
 def thrust_command(
-        stand: Annotated[Path, typer.Argument(help="Stand CSV: command_us, thrust_n[, torque_nm, rpm], or a "
-                                                   "foreign export (RCbenchmark) named with the column options.",
+        stand: Annotated[Path, typer.Argument(help="Stand table (comma, semicolon, tab or whitespace "
+                                                   "separated, header row): command_us, thrust_n[, torque_nm, rpm], "
+                                                   "or a foreign export (RCbenchmark) named with the column options.",
                                               dir_okay=False)],
         vehicle: VehicleOpt = None,
         json: JsonOpt = None,
@@ -91,14 +92,19 @@ def thrust_command(
                                            "beside --json, else reports/sysid_thrust/STAND.png.")] = None,
         no_plot: Annotated[bool, typer.Option("--no-plot", help="Write no figure.")] = False,
         command_col: Annotated[Optional[str], typer.Option(
-            "--command-col", help="Command column (PWM us); default command_us.")] = None,
+            "--command-col", help="Command column (PWM us): header name, or number counted from 1; "
+                            "default command_us.")] = None,
         thrust_col: Annotated[Optional[str], typer.Option(
-            "--thrust-col", help="Thrust column (unit: --thrust-unit); default thrust_n.")] = None,
+            "--thrust-col", help="Thrust column (unit: --thrust-unit): name, or number counted from 1; "
+                           "default thrust_n.")] = None,
         torque_col: Annotated[Optional[str], typer.Option(
-            "--torque-col", help="Torque column (unit: --torque-unit); default torque_nm if present.")] = None,
-        rpm_col: Annotated[Optional[str], typer.Option("--rpm-col", help="Rotor speed column (rpm).")] = None,
+            "--torque-col", help="Torque column (unit: --torque-unit): name, or number counted from 1; "
+                           "default torque_nm if present.")] = None,
+        rpm_col: Annotated[Optional[str], typer.Option("--rpm-col", help="Rotor speed column (rpm): name, or "
+                                                                       "number counted from 1.")] = None,
         time_col: Annotated[Optional[str], typer.Option(
-            "--time-col", help="Time column (s) of a stepped time series; default t_s or 'Time (s)' if present.")] = None,
+            "--time-col", help="Time column (s) of a stepped time series: name, or number counted from 1; "
+                         "default t_s or 'Time (s)' if present.")] = None,
         thrust_unit: Annotated[ThrustUnit, typer.Option("--thrust-unit", help="Unit of the thrust column.")] = ThrustUnit.N,
         torque_unit: Annotated[TorqueUnit, typer.Option(
             "--torque-unit", help="Unit of the torque column: N m, N mm, kgf cm, ozf in.")] = TorqueUnit.Nm,
@@ -111,16 +117,15 @@ def thrust_command(
     thrust -> command that linearizes thrust (seed: "linearized through static inversion")."""
     from zgtool.io.atomic import write_text
     from zgtool.sysid.thrust import identify_thrust
-    from zgtool.sysid.thrust_plot import plot_thrust
+    from zgtool.figures import figure_format, save_figure
+    from zgtool.sysid.thrust_plot import thrust_figure
 
     if no_plot and plot is not None:
         raise typer.BadParameter("--plot and --no-plot contradict each other", param_hint="--plot")
     if not no_plot and plot is None:
         plot = json.with_suffix(".png") if json is not None else Path("reports/sysid_thrust") / f"{stand.stem}.png"
-    if plot is not None and not no_plot:
-        from zgtool.sysid.servo_plot import check_figure_path
-
-        check_figure_path(plot)
+    if not no_plot:
+        figure_format(plot)   # an unknown suffix is refused before the fit
     veh = load_vehicle_opt(vehicle)
     check_outputs([stand, vehicle, *vehicle_inputs(veh)],
                   [("--json", json), ("--inverse", inverse), ("--fit-out", fit_out),
@@ -136,7 +141,7 @@ def thrust_command(
     if fit_out is not None:
         ident.fit.to_json(fit_out)
     if not no_plot:
-        plot_thrust(ident, plot)
+        save_figure(thrust_figure(ident), plot)
     write_json_opt(json, d)
     for label, path in (("inverse", inverse), ("fit file", fit_out), ("figure", None if no_plot else plot),
                         ("json", json)):
