@@ -50,6 +50,10 @@ MIN_SAMPLES = 50
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
 
 
+#: Largest |command| or |position| accepted (us): one second, far beyond any PWM or encoder range.
+MAX_PULSE_US = 1e6
+
+
 @dataclass(frozen=True, eq=False)
 class ServoData:
     """A servo record: times (s, strictly increasing, steps may be uneven), command and measured
@@ -72,6 +76,12 @@ class ServoData:
                 raise input_error(self.source, "missing or non-finite value", field=name, row=bad[0] + 1)
             a.flags.writeable = False
         t, u, y = arrays
+        for name, a in zip(self.fields[1:], (u, y)):
+            # a pulse width beyond a second is no servo signal, and squares of 1e303 overflow the fit
+            bad = np.flatnonzero(np.abs(a) > MAX_PULSE_US)
+            if bad.size:
+                raise input_error(self.source, f"{a[bad[0]]:.3g} us is beyond +-{MAX_PULSE_US:g} us",
+                                  field=name, row=bad[0] + 1)
         if t.size < MIN_SAMPLES:
             raise input_error(self.source, f"too short: {t.size} samples, need at least {MIN_SAMPLES}",
                               field=self.fields[0])
