@@ -203,7 +203,7 @@ def test_killed_simulate_leaves_the_old_run_or_the_new_one(tmp_path):
                 proc.kill()
                 break
             time.sleep(0.01)
-        proc.wait()
+        assert proc.wait() == -signal.SIGKILL, "the run ended before the kill point"
         now = _folder_hashes(out)
         assert set(now) == set(old)
         assert now == old or all(now[k] == new[k] for k in ("flight.csv", "flight.ulg", "summary.json"))
