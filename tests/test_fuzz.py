@@ -395,3 +395,33 @@ def test_gains_file_refused_with_the_field(tmp_path, edit, message):
     with pytest.raises(ZgtoolError) as err:
         load_gains(path)
     assert message in str(err.value)
+
+
+_WARN_THEN = '''
+import sys, warnings
+from zgtool.cli.common import handle_errors
+from zgtool.cli.main import app, run
+from zgtool.errors import ZgtoolError
+
+@app.command("warn-then")
+@handle_errors
+def _warn_then(refuse: bool = True):
+    warnings.warn("invalid value encountered in divide", RuntimeWarning)
+    if refuse:
+        raise ZgtoolError("x.csv: field 'a', row 2: refused")
+
+sys.argv = ["zgtool", "warn-then", *sys.argv[1:]]
+run()
+'''
+
+
+@pytest.mark.parametrize("flag,code", [("--refuse", 1), ("--no-refuse", 0)])
+def test_warnings_never_precede_a_refusal(flag, code):
+    res = subprocess.run([sys.executable, "-c", _WARN_THEN, flag], capture_output=True, text=True, cwd=REPO,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == code
+    lines = res.stderr.strip().splitlines()
+    if code == 1:
+        assert lines == ["zgtool: error: x.csv: field 'a', row 2: refused"]
+    else:
+        assert any("RuntimeWarning: invalid value" in ln for ln in lines)   # shown after a success
