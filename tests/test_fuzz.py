@@ -66,7 +66,9 @@ _CASES = [
     (["sysid", "thrust", "{stand}"], "--json", "stand"),
     (["sysid", "thrust", "{stand}"], "--inverse", "vehicle"),
     (["sysid", "thrust", "{stand}"], "--fit-out", "stand"),
+    (["sysid", "thrust", "{png}"], "--plot", "png"),
     (["sysid", "servo", "{log}"], "--json", "vehicle"),
+    (["sysid", "servo", "{png}"], "--plot", "png"),
     (["size"], "--json", "vehicle"),
     (["size"], "--profiles", "stand"),
     (["tune", "--no-plots"], "--json", "vehicle"),
@@ -85,14 +87,16 @@ def test_output_over_an_input_is_refused(tmp_path, command, option, target, by_l
     toml, stand = _vehicle(tmp_path)
     log = tmp_path / "flight.csv"
     log.write_text("t_s,acc_x_mps2\n0,0\n", encoding="utf-8")
-    inputs = {"vehicle": toml, "stand": stand, "log": log}
+    png = tmp_path / "data.png"      # a data file named like a figure: a --plot aimed at it must be refused
+    png.write_bytes(stand.read_bytes())
+    inputs = {"vehicle": toml, "stand": stand, "log": log, "png": png}
     aim = inputs[target]
     if by_link:
         link = tmp_path / f"link{aim.suffix}"
         os.link(aim, link)
         aim = link
     before = {p: _sha(p) for p in inputs.values()}
-    args = [a.format(log=log, stand=stand, dir=tmp_path) for a in command]
+    args = [a.format(log=log, stand=stand, png=png, dir=tmp_path) for a in command]
     args += [option, aim] if option else [aim]
     res = _run(*args, "--vehicle", toml)
     assert res.exit_code == 1, res.output
