@@ -56,11 +56,11 @@ def report_command(
     time_unit: Annotated[Optional[TimeUnit], typer.Option("--time-unit", help="Foreign table: time column unit "
                          "(s, ms, us); default: the column name's, else s unless the sample interval says "
                          "otherwise (said). Checked on the sample interval.")] = None,
-    max_gap_s: Annotated[float, typer.Option("--max-gap-s", help="Sample gaps longer than this (s) split the "
+    max_gap_s: Annotated[float, typer.Option("--max-gap-s", callback=bounded(0, 3600, lo_open=True), help="Sample gaps longer than this (s) split the "
                          "flight: no window spans them, the filter does not run across them; shorter gaps are "
                          "bridged and counted in each window's missing time.")] = 0.25,
-    start_s: Annotated[Optional[float], typer.Option("--start-s", help="Score data from this time (s) on.")] = None,
-    end_s: Annotated[Optional[float], typer.Option("--end-s", help="Score data up to this time (s).")] = None,
+    start_s: Annotated[Optional[float], typer.Option("--start-s", callback=bounded(-1e12, 1e12), help="Score data from this time (s) on.")] = None,
+    end_s: Annotated[Optional[float], typer.Option("--end-s", callback=bounded(-1e12, 1e12), help="Score data up to this time (s).")] = None,
     json: JsonOpt = None,
     html: Annotated[Optional[Path], typer.Option("--html", help="Write a self-contained HTML report (figures "
                     "embedded; opens offline and on a phone).", dir_okay=False)] = None,

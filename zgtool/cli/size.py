@@ -11,7 +11,7 @@ from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
 from zgtool.cli.guards import check_outputs, vehicle_inputs
-from zgtool.cli.options import sweep_spec
+from zgtool.cli.options import bounded, sweep_spec
 
 #: Wall time of one sweep point (one 1-D trajectory solve, s), a generous figure for a shared
 #: 2-core machine; it sizes the estimate a huge N is refused with.
@@ -84,8 +84,8 @@ def size_command(
         sweep: Annotated[Optional[str], typer.Option(
             "--sweep", callback=sweep_spec(10_000, _POINT_S), help="Trade study NAME=LO:HI:N in the number's own SI unit, e.g. airframe.mass_kg=5:20:16 "
                             "(N values from LO to HI); writes OUT/sweep_NAME.csv and .png.")] = None,
-        step_s: Annotated[float, typer.Option("--step-s", help="RK4 integration step (s).", min=1e-4,
-                                              max=0.1)] = 0.01,
+        step_s: Annotated[float, typer.Option("--step-s", help="RK4 integration step (s).",
+                                              callback=bounded(1e-4, 0.1))] = 0.01,
 ) -> None:
     """Size the vehicle: the optimal bang-coast-bang vertical trajectory of the seed's 1-D model
     (max thrust to the 0-g parabola under the ceiling, coast, max braking to rest at the park
