@@ -180,11 +180,11 @@ def classify(code: int | None, stderr: str, timed_out: bool) -> str:
 def owner_of(case_id: str, stderr: str) -> str:
     frames = re.findall(r'File "([^"]+)", line \d+', stderr)
     zg = [f for f in frames if "/zgtool/" in f]
-    if zg:
-        last = zg[-1]
+    for frame in reversed(zg):   # the deepest frame in a file another branch owns
         for needle, owner in OWNERS:
-            if needle in last:
+            if needle in frame:
                 return owner
+    if zg:
         return ""
     for prefix, owner in ID_OWNERS:
         if case_id.startswith(prefix):
