@@ -44,7 +44,7 @@ def _below_nyquist(veh, **cutoffs_hz: float) -> None:
     """A digital filter's cutoff lies below the Nyquist frequency of the rate it runs at (the IMU's)."""
     nyquist_hz = veh.imu.rate_hz / 2
     for name, value in cutoffs_hz.items():
-        if value >= nyquist_hz:
+        if value is not None and value >= nyquist_hz:
             raise typer.BadParameter(f"must be below the IMU's Nyquist frequency {nyquist_hz:g} Hz "
                                      f"(imu.rate_hz / 2), got {value:g}", param_hint="--" + name.replace("_", "-"))
 
@@ -68,8 +68,10 @@ def tune_command(
                                                            help="Maximum angle step overshoot (%).")] = 20.0,
         derivative_cutoff_hz: Annotated[float, typer.Option("--derivative-cutoff-hz", callback=bounded(0, 1e4, lo_open=True),
                                                             help="PID derivative filter cutoff (Hz).")] = 20.0,
-        accel_filter_hz: Annotated[float, typer.Option("--accel-filter-hz", callback=bounded(0, 1e4, lo_open=True),
-                                                       help="Accelerometer low-pass of the 0-g loop (Hz).")] = 5.0,
+        accel_filter_hz: Annotated[Optional[float], typer.Option(
+            "--accel-filter-hz", callback=bounded(0, 1e4, lo_open=True),
+            help="Accelerometer low-pass of the 0-g loop (Hz); default: the one whose "
+                 "predicted coast g-level is lowest for the vehicle's sensor.")] = None,
 ) -> None:
     """Tune the cascaded attitude PID (rate loop first, then the angle loop around it, for roll,
     pitch and yaw) and the microgravity specific-force PI on the simulator's model linearized
