@@ -24,7 +24,7 @@ MAX_CUTOFF_HZ = 1e4
 
 #: The keys of the file `zgtool tune --json` writes (SPEC 5); those not read here are reports.
 _TOP_KEYS = ("roll", "pitch", "yaw", "vertical_accel", "derivative_cutoff_hz", "accel_filter_hz",
-             "servo_limit_hz", "operating_points", "coast_yaw_note", "spec")
+             "servo_limit_hz", "operating_points", "coast_yaw_note", "spec", "zero_g_trade")
 _AXIS_KEYS = ("rate", "angle", "phase_margin_deg", "gain_margin_db", "crossover_hz", "disk_margin",
               "rise_time_s", "overshoot_pct", "settling_time_s", "loops")
 _VERTICAL_KEYS = ("kp", "ki", "kd", "loop", "ramp_error_per_mps3_s")
