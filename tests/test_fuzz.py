@@ -77,6 +77,8 @@ _CASES = [
     (["diagnose", "{log}"], "--html", "stand"),
     (["simulate", "--out", "{dir}/run"], "--json", "vehicle"),
     (["simulate", "--out", "{dir}/run", "--replay", "{log}"], "--json", "log"),
+    (["simulate", "--out", "{dir}/run", "--gains", "{log}"], "--json", "log"),
+    (["simulate", "--out", "{dir}/run", "--monte-carlo", "2", "--dispersions", "{log}"], "--json", "log"),
 ]
 
 
@@ -432,3 +434,20 @@ def test_warnings_never_precede_a_refusal(flag, code):
         assert lines == ["zgtool: error: x.csv: field 'a', row 2: refused"]
     else:
         assert any("RuntimeWarning: invalid value" in ln for ln in lines)   # shown after a success
+
+
+_sweep_spec = st.builds(lambda name, lo, hi, n: f"{name}={lo}:{hi}:{n}",
+                        st.sampled_from(["mass_kg", "airframe.mass_kg", "diameter_m", "ceiling_m", "x", ""]),
+                        _option_value, _option_value, st.one_of(st.integers(-5, 10 ** 12).map(str), _option_value))
+
+
+@settings(max_examples=40)
+@given(spec=_sweep_spec)
+def test_size_sweep_parsing_never_tracebacks(tmp_path_factory, spec):
+    """A generated NAME=LO:HI:N is refused (exit 1 or 2, one line) or parsed, and then the guard
+    stops the run (--json aimed at the vehicle): never a traceback, never a huge allocation."""
+    folder = tmp_path_factory.mktemp("z")
+    toml, _ = _vehicle(folder)
+    res = _run("size", "--vehicle", toml, "--json", toml, "--out", folder / "o", "--sweep", spec)
+    assert res.exit_code in (1, 2), res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
