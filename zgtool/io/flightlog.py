@@ -90,7 +90,7 @@ def _check_quaternion(source: str, chans: dict) -> None:
     lo, hi = _QUAT_NORM_RANGE
     bad = np.flatnonzero(np.isfinite(norm) & ((norm < lo) | (norm > hi)))
     if bad.size:
-        raise ZgtoolError(f"{source}: field 'q_w', row {bad[0] + 2}: quaternion norm {norm[bad[0]]:.3g} is not "
+        raise ZgtoolError(f"{source}: field 'q_w', row {bad[0] + 1}: quaternion norm {norm[bad[0]]:.3g} is not "
                           f"a rotation (a unit quaternion is expected; {bad.size} such rows)")
 
 
