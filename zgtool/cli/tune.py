@@ -49,7 +49,7 @@ def _below_nyquist(veh, **cutoffs_hz: float) -> None:
                                      f"(imu.rate_hz / 2), got {value:g}", param_hint="--" + name.replace("_", "-"))
 
 
-@handle_errors
+@handle_errors(flags={"angle_ratio_max": "--angle-ratio"})
 def tune_command(
         vehicle: VehicleOpt = None,
         json: JsonOpt = None,
