@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -15,7 +14,6 @@ from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
 from zgtool.cli.guards import RunFolder, check_outputs, vehicle_inputs
-from zgtool.cli.options import bounded, count, seed as seed_check
 from zgtool.io.atomic import check_dir_target
 
 #: What each kind of run puts in --out.
@@ -40,19 +38,15 @@ def simulate_command(
         gains: Annotated[Optional[Path], typer.Option("--gains", dir_okay=False,
                                                       help="Gains JSON written by `zgtool tune`.")] = None,
         fault: Annotated[Optional[list[str]], typer.Option(
-            "--fault", callback=_fault_times, help="Inject ROTOR:KIND@T_S (KIND stuck, runaway, slow, loss; T_S in s); repeatable.")] = None,
+            "--fault", help="Inject ROTOR:KIND@T_S (KIND stuck, runaway, slow, loss; T_S in s); repeatable.")] = None,
         integrator: Annotated[str, typer.Option("--integrator", help="rk4 or bs3 (fixed step).")] = "rk4",
-        dt_s: Annotated[float, typer.Option("--dt-s", callback=bounded(1e-5, 0.05),
-                                            help="Integration step (s).")] = 0.004,
+        dt_s: Annotated[float, typer.Option("--dt-s", help="Integration step (s).")] = 0.004,
         fixed_pitch: Annotated[bool, typer.Option("--fixed-pitch", help="Fly the fixed-pitch variant "
                                                   "(thrust from rotor speed squared, no negative thrust).")] = False,
-        seed: Annotated[int, typer.Option("--seed", callback=seed_check,
-                                          help="Seed of every random draw (>= 0).")] = 0,
+        seed: Annotated[int, typer.Option("--seed", help="Seed of every random draw (>= 0).")] = 0,
         no_noise: Annotated[bool, typer.Option("--no-noise", help="Ideal sensors.")] = False,
-        max_time_s: Annotated[float, typer.Option("--max-time-s", callback=bounded(0, 3600, lo_open=True),
-                                                  help="Simulated time limit (s).")] = 60.0,
-        monte_carlo: Annotated[int, typer.Option("--monte-carlo", callback=count(10_000_000, 0.0, "missions"),
-                                                 help="Fly N dispersed missions.")] = 0,
+        max_time_s: Annotated[float, typer.Option("--max-time-s", help="Simulated time limit (s).")] = 60.0,
+        monte_carlo: Annotated[int, typer.Option("--monte-carlo", help="Fly N dispersed missions.")] = 0,
         dispersions: Annotated[Optional[Path], typer.Option("--dispersions", dir_okay=False,
                                                             help="Dispersion TOML for --monte-carlo.")] = None,
         random_faults: Annotated[bool, typer.Option("--random-faults",
@@ -93,19 +87,6 @@ def simulate_command(
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
                             overwrite)
     _single(veh, gain_set, config, seed, out, json, overwrite)
-
-
-def _fault_times(values):
-    """The T_S of every ``ROTOR:KIND@T_S`` is a finite time >= 0 (the rest: zgtool.sim.actuators)."""
-    for text in values or ():
-        t = text.rpartition("@")[2]
-        try:
-            t_s = float(t)
-        except ValueError:
-            continue   # parse_fault refuses the form
-        if not math.isfinite(t_s) or t_s < 0:
-            raise typer.BadParameter(f"'{text}': T_S must be a finite time >= 0 s, got {t}")
-    return values
 
 
 def _progress(label: str) -> Progress:

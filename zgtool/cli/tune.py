@@ -56,12 +56,12 @@ def tune_command(
         plot_dir: Annotated[Path, typer.Option("--plot-dir", file_okay=False,
                                                help="Folder for the Bode and step-response PNGs.")] = Path("reports/tune"),
         no_plots: Annotated[bool, typer.Option("--no-plots", help="Write no figures.")] = False,
-        phase_margin_deg: Annotated[float, typer.Option("--phase-margin-deg", callback=bounded(0, 90, hi_open=True), help="Minimum phase margin (deg).")] = 45.0,
+        phase_margin_deg: Annotated[float, typer.Option("--phase-margin-deg", help="Minimum phase margin (deg).")] = 45.0,
         gain_margin_db: Annotated[float, typer.Option("--gain-margin-db", callback=bounded(0, 60), help="Minimum gain margin (dB).")] = 6.0,
         rate_crossover_hz: Annotated[Optional[float], typer.Option(
             "--rate-crossover-hz", callback=bounded(0, 1e3, lo_open=True), help="Rate-loop crossover (Hz); default: as high as the servo allows.")] = None,
         angle_ratio: Annotated[float, typer.Option(
-            "--angle-ratio", callback=bounded(0, 1, lo_open=True, hi_open=True), help="Maximum angle crossover / rate crossover (dimensionless).")] = 1.0 / 3.0,
+            "--angle-ratio", help="Maximum angle crossover / rate crossover (dimensionless).")] = 1.0 / 3.0,
         rate_overshoot_pct: Annotated[float, typer.Option("--rate-overshoot-pct", callback=bounded(0, 100),
                                                           help="Maximum rate step overshoot (%).")] = 35.0,
         angle_overshoot_pct: Annotated[float, typer.Option("--angle-overshoot-pct", callback=bounded(0, 100),
