@@ -10,8 +10,9 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from zgtool.cli.common import (JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt,
-                               refuse_overwrite_input, write_json_opt)
+from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import check_outputs, vehicle_inputs
+from zgtool.cli.options import bounded
 from zgtool.errors import ZgtoolError
 
 
@@ -38,11 +39,11 @@ def report_command(
                                                dir_okay=False, show_default=False, metavar="LOG")],
     compare: Annotated[bool, typer.Option("--compare", help="Put the logs side by side with their repeatability "
                                           "(median and spread); implied by several LOGs.")] = False,
-    threshold_g: Annotated[Optional[float], typer.Option("--threshold-g", help="Level threshold in g "
+    threshold_g: Annotated[Optional[float], typer.Option("--threshold-g", callback=bounded(0, 10, lo_open=True), help="Level threshold in g "
                            "(default: the vehicle's mission.microgravity_threshold_g, 1e-3).")] = None,
-    lowpass_hz: Annotated[float, typer.Option("--lowpass-hz", help="Zero-phase Butterworth low-pass cutoff in Hz "
+    lowpass_hz: Annotated[float, typer.Option("--lowpass-hz", callback=bounded(1e-2, 1e5, zero_ok=True), help="Zero-phase Butterworth low-pass cutoff in Hz "
                           "applied before the level is taken; 0 disables it.")] = 5.0,
-    required_s: Annotated[Optional[float], typer.Option("--required-s", help="Required window duration in s "
+    required_s: Annotated[Optional[float], typer.Option("--required-s", callback=bounded(0, 3600, lo_open=True), help="Required window duration in s "
                           "(default: the vehicle's mission.required_duration_s, 4 s); 4 s and 5 s (seed) "
                           "are judged as well.")] = None,
     time_col: Annotated[Optional[str], typer.Option("--time-col", help="Foreign table: time column, in s: "
@@ -55,11 +56,11 @@ def report_command(
     time_unit: Annotated[Optional[TimeUnit], typer.Option("--time-unit", help="Foreign table: time column unit "
                          "(s, ms, us); default: the column name's, else s unless the sample interval says "
                          "otherwise (said). Checked on the sample interval.")] = None,
-    max_gap_s: Annotated[float, typer.Option("--max-gap-s", help="Sample gaps longer than this (s) split the "
+    max_gap_s: Annotated[float, typer.Option("--max-gap-s", callback=bounded(0, 3600, lo_open=True), help="Sample gaps longer than this (s) split the "
                          "flight: no window spans them, the filter does not run across them; shorter gaps are "
                          "bridged and counted in each window's missing time.")] = 0.25,
-    start_s: Annotated[Optional[float], typer.Option("--start-s", help="Score data from this time (s) on.")] = None,
-    end_s: Annotated[Optional[float], typer.Option("--end-s", help="Score data up to this time (s).")] = None,
+    start_s: Annotated[Optional[float], typer.Option("--start-s", callback=bounded(-1e12, 1e12), help="Score data from this time (s) on.")] = None,
+    end_s: Annotated[Optional[float], typer.Option("--end-s", callback=bounded(-1e12, 1e12), help="Score data up to this time (s).")] = None,
     json: JsonOpt = None,
     html: Annotated[Optional[Path], typer.Option("--html", help="Write a self-contained HTML report (figures "
                     "embedded; opens offline and on a phone).", dir_okay=False)] = None,
@@ -71,8 +72,8 @@ def report_command(
 
     if compare and len(logs) < 2:
         raise ZgtoolError("--compare: needs at least two logs")
-    refuse_overwrite_input(logs, [json, html])
     veh = load_vehicle_opt(vehicle)
+    check_outputs([*logs, vehicle, *vehicle_inputs(veh)], [("--json", json), ("--html", html)])
     result = build_report(logs, vehicle=veh, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                           required_s=required_s, time_col=time_col, acc_cols=acc_cols,
                           acc_unit=None if acc_unit is None else acc_unit.value,
@@ -95,7 +96,7 @@ def _print_flight(a) -> None:
     from zgtool.report.transients import peak_label
 
     s = a.score
-    table = Table(title=f"Microgravity: {escape(a.source)}")
+    table = Table(title=f"Microgravity: {escape(str(a.source))}")
     table.add_column("figure of merit")
     table.add_column("value", justify="right")
     lw = "" if s.longest_window is None else f"  ({s.longest_window[0]:.3f} to {s.longest_window[1]:.3f} s)"
@@ -171,4 +172,4 @@ def _print_comparison(result) -> None:
         table.add_row(LABELS[name], *[fmt(v) for v in values], fmt(r["median"]), fmt(r["range"]), fmt(r["iqr"]))
     console.print(table)
     for k, f in enumerate(result.flights):
-        console.print(f"#{k + 1}: {escape(f.source)}")
+        console.print(f"#{k + 1}: {escape(str(f.source))}")

@@ -8,10 +8,17 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
+from zgtool.cli.guards import RunFolder, check_outputs, vehicle_inputs
+from zgtool.io.atomic import check_dir_target
+
+#: What each kind of run puts in --out.
+RUN_FILES = ("flight.csv", "flight.ulg", "summary.json", "mission.png", "report.html")
+MONTE_CARLO_FILES = ("monte_carlo.csv", "monte_carlo.json", "monte_carlo.png")
 
 
 def register(app) -> None:
@@ -36,7 +43,7 @@ def simulate_command(
         dt_s: Annotated[float, typer.Option("--dt-s", help="Integration step (s).")] = 0.004,
         fixed_pitch: Annotated[bool, typer.Option("--fixed-pitch", help="Fly the fixed-pitch variant "
                                                   "(thrust from rotor speed squared, no negative thrust).")] = False,
-        seed: Annotated[int, typer.Option("--seed", help="Seed of every random draw.")] = 0,
+        seed: Annotated[int, typer.Option("--seed", help="Seed of every random draw (>= 0).")] = 0,
         no_noise: Annotated[bool, typer.Option("--no-noise", help="Ideal sensors.")] = False,
         max_time_s: Annotated[float, typer.Option("--max-time-s", help="Simulated time limit (s).")] = 60.0,
         monte_carlo: Annotated[int, typer.Option("--monte-carlo", help="Fly N dispersed missions.")] = 0,
@@ -50,6 +57,8 @@ def simulate_command(
                                              "off in turn; print each one's share of the coast's residual.")] = False,
         yes: Annotated[bool, typer.Option("--yes", help="Run a --monte-carlo estimated to take over an "
                                                         "hour (refused without it, with the estimate).")] = False,
+        overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace a non-empty --out folder "
+                                                "(atomically: it holds the old run or the new one).")] = False,
 ) -> None:
     """Fly the microgravity mission in the 6-DOF simulator and write the run folder: flight CSV
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
@@ -59,20 +68,25 @@ def simulate_command(
     from zgtool.sim.simulator import SimConfig
 
     veh = load_vehicle_opt(vehicle)
+    out = out or _default_out()
+    names = ("replay.json", "replay.png") if replay else MONTE_CARLO_FILES if monte_carlo else RUN_FILES
+    check_outputs([vehicle, *vehicle_inputs(veh), gains, dispersions, replay], [("--json", json)],
+                  [RunFolder("--out", out, names)])
+    check_dir_target(out, replace=overwrite)
     if replay is not None:
         from zgtool.cli.replay import replay_command
 
-        return replay_command(veh, replay, out or _default_out(), json)
+        return replay_command(veh, replay, out, json, overwrite)
     config = SimConfig(dt_s=dt_s, integrator=integrator, fixed_pitch=fixed_pitch,
                        faults=tuple(parse_fault(f) for f in fault or ()), max_time_s=max_time_s,
                        sensor_noise=not no_noise)
     gain_set = resolve_gains(veh, gains)
-    out = out or _default_out()
     if budget:
         return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
-        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes)
-    _single(veh, gain_set, config, seed, out, json)
+        return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
+                            overwrite)
+    _single(veh, gain_set, config, seed, out, json, overwrite)
 
 
 def _progress(label: str) -> Progress:
@@ -113,18 +127,21 @@ class _RunProgress:
               f"~{left:.0f} s left", flush=True)
 
 
-def _single(veh, gain_set, config, seed, out, json) -> None:
+def _single(veh, gain_set, config, seed, out, json, overwrite) -> None:
+    from zgtool.io.atomic import atomic_dir
     from zgtool.sim.run import fly, write_run
 
     with _RunProgress(config.max_time_s, "simulating (s)", plain=False) as bar:
         result = fly(veh, gain_set, config, seed, progress=lambda t: bar.update(t, config.max_time_s))
-    paths = write_run(result, veh, out, json)
+    with atomic_dir(out, replace=overwrite) as tmp:
+        write_run(result, veh, tmp)
+    write_json_opt(json, result.to_dict(veh))
     console.print(_mission_table(result, veh))
     console.print(f"  outcome: {result.mission_outcome.describe()}", highlight=False)
     for req in result.score.requirements:
-        console.print(f"  {req.get('verdict', req)}")
+        console.print(f"  {escape(str(req.get('verdict', req)))}")
     console.print(f"  {_requirement_line(result, veh)}", highlight=False)
-    console.print(f"wrote {paths['csv'].parent}/ (flight.csv, flight.ulg, summary.json, mission.png, report.html)")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(RUN_FILES)})")
 
 
 def _requirement_line(result, veh) -> str:
@@ -138,7 +155,7 @@ def _requirement_line(result, veh) -> str:
 
 
 def _mission_table(result, veh) -> Table:
-    table = Table(title=f"zgtool simulate: {veh.source}")
+    table = Table(title=f"zgtool simulate: {escape(veh.source)}")
     table.add_column("figure")
     table.add_column("value", justify="right")
     s, st = result.score, result.score_true
@@ -179,7 +196,9 @@ def _outcome_rows(o) -> list[tuple[str, str]]:
     return rows
 
 
-def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long) -> None:
+def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long,
+                 overwrite) -> None:
+    from zgtool.io.atomic import atomic_dir
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
     disp = load_dispersions(dispersions)
@@ -187,7 +206,8 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults, progress=bar.update,
                              confirm_long=confirm_long)
     summary = summarize(df, veh.mission.required_duration_s)
-    write_monte_carlo(df, summary, veh, out)
+    with atomic_dir(out, replace=overwrite) as tmp:
+        write_monte_carlo(df, summary, veh, tmp)
     write_json_opt(json, summary)
     table = Table(title=f"Monte Carlo: {n} missions, seed {seed}")
     table.add_column("figure")
@@ -204,7 +224,7 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         table.add_row("faults detected", f"{summary['faults_detected']} / {summary['faulted_runs']}")
     table.add_row("false alarms", str(summary["false_alarms"]))
     console.print(table)
-    console.print(f"wrote {out}/ (monte_carlo.csv, monte_carlo.json, monte_carlo.png)")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(MONTE_CARLO_FILES)})")
 
 
 def _budget(veh, gain_set, config, seed, json) -> None:

@@ -57,7 +57,7 @@ def mission_figure(log: FlightLog, threshold_g: float, title: str = "", fixed_pi
     handles = [Rectangle((0, 0), 1, 1, color=c, alpha=0.5) for c in MODE_COLOURS.values()]
     fig.legend(handles, list(MODE_COLOURS), loc="outside lower center", ncol=8, fontsize=8, title="mode",
                title_fontsize=8)
-    fig.suptitle(title or "zgtool simulate: microgravity mission")
+    fig.suptitle(title or "zgtool simulate: microgravity mission", parse_math=False)   # names may hold '$'
     return fig
 
 

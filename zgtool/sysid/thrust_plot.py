@@ -80,5 +80,6 @@ def thrust_figure(ident: ThrustIdentification) -> Figure:
     _residual_panel(axes[0, 1], ident)
     _inverse_panel(axes[1, 0], ident)
     _linearity_panel(axes[1, 1], ident)
-    fig.suptitle(f"static thrust curve: {Path(ident.stand.source).name}", fontsize=10)
+    fig.suptitle(f"static thrust curve: {Path(ident.stand.source).name}", fontsize=10,
+                 parse_math=False)   # a file name may hold '$'; the title is plain text
     return fig
