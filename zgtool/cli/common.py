@@ -21,10 +21,10 @@ console = Console()
 err_console = Console(stderr=True)
 
 VehicleOpt = Annotated[Optional[Path], typer.Option(
-    "--vehicle", help="Vehicle TOML (SPEC section 3); default: the built-in reference vehicle.",
+    "--vehicle", help="Vehicle TOML (the schema of the built-in reference vehicle: see `zgtool vehicle`); default: the built-in reference vehicle.",
     dir_okay=False)]
 JsonOpt = Annotated[Optional[Path], typer.Option(
-    "--json", help="Write the machine-readable result (SPEC section 5 keys) to this file.", dir_okay=False)]
+    "--json", help="Write the machine-readable result (JSON; - for standard output) to this file.", dir_okay=False)]
 
 
 def fail(message: str) -> None:

@@ -26,7 +26,7 @@ def diagnose_command(
     vehicle: VehicleOpt = None,
     json: JsonOpt = None,
     write_vehicle: Annotated[Optional[Path], typer.Option(
-        "--write-vehicle", dir_okay=False, help="Write the vehicle TOML with the fitted \\[effects.NAME] table.")] = None,
+        "--write-vehicle", dir_okay=False, help="Write the vehicle TOML with the fitted [effects.NAME] table.")] = None,
     html: Annotated[Optional[Path], typer.Option("--html", dir_okay=False,
                                                  help="Write a self-contained HTML report with figures.")] = None,
     threshold_bic: Annotated[Optional[float], typer.Option(
@@ -34,7 +34,7 @@ def diagnose_command(
 ) -> None:
     """Force replay (equation error) of the log against the model; nuisances first (command and
     state skew, thrust-curve correction within the stand fit's uncertainty), then every effect of
-    the library (SPEC section 5) fitted and named only if it clears the information threshold and
+    the library (rotor_inflow, ground_effect, body_drag, ...) fitted and named only if it clears the information threshold and
     shrinks the physical gap by the stated margin, else "none" with the best candidate and why.
     Prints the ranking, the parameters with 95 % intervals and the gap before/after."""
     from zgtool.diagnosis.select import DETECTION_DELTA_BIC, diagnose_paths
@@ -86,18 +86,23 @@ def _fmt_traj(v) -> str:
 
 
 def _print_steps(result, where: str) -> None:
-    steps = Table(title=f"effects found in turn (gaps on {where}; each row: the model with this and the rows above)")
+    # Parameters go below the table, one line per step, so the table reads at 80 columns.
+    steps = Table(title=f"effects found in turn (gaps on {escape(where)}; each row: the model with this and "
+                        "the rows above)")
     for col, just in (("step", "right"), ("effect", "left"), ("BIC drop", "right"),
-                      ("parameters [95 % interval] (final joint fit)", "left"),
                       ("physical gap (noise model)", "right"), ("trajectory gap (m/s)", "right")):
         steps.add_column(col, justify=just)
-    steps.add_row("0", "model as given", "", "", f"{result.gap_before:.3g}", _fmt_traj(result.gap_before_trajectory))
+    steps.add_row("0", "model as given", "", f"{result.gap_before:.3g}", _fmt_traj(result.gap_before_trajectory))
+    lines = []
     for i, e in enumerate(result.effects, 1):
+        steps.add_row(str(i), e["effect"], f"{e['score']:.1f}", f"{e['gap_after']:.3g}",
+                      _fmt_traj(e["gap_after_trajectory"]))
         params = "; ".join(f"{k} = {v['value']:.4g} [{v['interval'][0]:.4g}, {v['interval'][1]:.4g}] {v['unit']}"
                            for k, v in e["parameters"].items())
-        steps.add_row(str(i), e["effect"], f"{e['score']:.1f}", params, f"{e['gap_after']:.3g}",
-                      _fmt_traj(e["gap_after_trajectory"]))
+        lines.append(f"  {i} {e['effect']} (final joint fit, 95 % interval): {params}")
     console.print(steps)
+    for line in lines:
+        console.print(escape(line), highlight=False)
     stop = result.stopped
     why = stop.get("reason", "")
     if "effect" in stop:

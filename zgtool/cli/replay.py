@@ -30,18 +30,23 @@ def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | Non
     console.print(f"wrote {escape(str(out_dir))}/ (replay.json, replay.png)")
 
 
+#: Short column names for the mission phases (the 80-column table).
+PHASE_ABBREV = {"microgravity": "0-g", "countdown": "count", "braking": "brake", "manual": "man."}
+
+
 def _print(summary: dict, log_path: Path) -> None:
-    table = Table(title=f"force replay of {escape(str(log_path))}: NRMSE / VAF % / time in tolerance")
-    phases = list(dict.fromkeys(p for sig in summary["signals"].values() for p in sig))
-    table.add_column("signal")
-    for p in phases:
-        table.add_column(p, justify="right")
+    # Whole flight: NRMSE, VAF and time in tolerance; per phase the NRMSE only, so the table
+    # reads at 80 columns (the JSON has every figure per phase).
+    table = Table(title=f"force replay of {escape(str(log_path))} (per phase: NRMSE)")
+    phases = [p for p in dict.fromkeys(p for sig in summary["signals"].values() for p in sig) if p != "all"]
+    for col in ("signal", "NRMSE", "VAF %", "in tol.", *(PHASE_ABBREV.get(p, p) for p in phases)):
+        table.add_column(col, justify="left" if col == "signal" else "right")
     for name, by_phase in summary["signals"].items():
-        cells = []
-        for p in phases:
-            m = by_phase.get(p)
-            cells.append("-" if m is None else f"{m['nrmse']:.3g} / {m['vaf_pct']:.1f} / {m['time_in_tolerance']:.2f}")
-        table.add_row(name, *cells)
+        whole = by_phase.get("all")
+        head = ["-"] * 3 if whole is None else [f"{whole['nrmse']:.2g}", f"{whole['vaf_pct']:.1f}",
+                                                 f"{whole['time_in_tolerance']:.2f}"]
+        cells = ["-" if by_phase.get(p) is None else f"{by_phase[p]['nrmse']:.2g}" for p in phases]
+        table.add_row(name, *head, *cells)
     console.print(table)
     tr = summary["trajectory_replay"]
     if tr["windows"]:

@@ -28,7 +28,8 @@ def _tables(result) -> tuple[Table, Table]:
     perf = Table(title="margins and linear step responses (tau: servo time constant)")
     for col in ("loop", "kp", "ki", "kd", "crossover Hz"):
         gains.add_column(col, justify="right")
-    for col in ("loop", "PM deg", "GM dB", "disk", "rise s", "OS %", "settle s", "PM tau-/+30%"):
+    perf.add_column("loop", justify="right", no_wrap=True, min_width=len("vertical_accel"))
+    for col in ("PM deg", "GM dB", "disk", "rise s", "OS %", "settle s", "PM at tau x0.7 / x1.3"):
         perf.add_column(col, justify="right")
     for name, rep in result.loops.items():
         d = rep.to_dict()
@@ -61,7 +62,7 @@ def tune_command(
         rate_crossover_hz: Annotated[Optional[float], typer.Option(
             "--rate-crossover-hz", callback=bounded(0, 1e3, lo_open=True), help="Rate-loop crossover (Hz); default: as high as the servo allows.")] = None,
         angle_ratio: Annotated[float, typer.Option(
-            "--angle-ratio", help="Maximum angle crossover / rate crossover (dimensionless).")] = 1.0 / 3.0,
+            "--angle-ratio", help="Maximum angle crossover / rate crossover (dimensionless).", show_default="1/3")] = 1.0 / 3.0,
         rate_overshoot_pct: Annotated[float, typer.Option("--rate-overshoot-pct", callback=bounded(0, 100),
                                                           help="Maximum rate step overshoot (%).")] = 35.0,
         angle_overshoot_pct: Annotated[float, typer.Option("--angle-overshoot-pct", callback=bounded(0, 100),
