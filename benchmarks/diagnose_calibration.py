@@ -100,7 +100,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--flights", type=int, default=50)
     ap.add_argument("--levels", type=int, default=3, help="magnitudes per effect, largest first kept (0: none)")
+    ap.add_argument("--figure", type=Path, default=None, help="write the calibration figure (PNG, SVG, ...)")
     args = ap.parse_args()
+    detections = []   # (effect, magnitude, named?)
     base = load_vehicle()
     gains = resolve_gains(base)
     rng = np.random.default_rng(20261216)
@@ -133,6 +135,44 @@ def main() -> None:
                 err = "-" if p is None else f"{100.0 * (p - value) / value:+.1f}"
                 fit = "-" if p is None else f"{p:.4g}"
                 print(f"{name:18s} {value:10.4g} {r.effect:18s} {fit:>10s} {err:>8s}", flush=True)
+                detections.append((name, value, r.effect == name))
+    if args.figure is not None and worst:
+        from zgtool.figures import save_figure
+
+        save_figure(calibration_figure(worst, alarms, detections), args.figure)
+        print(f"wrote {args.figure}")
+
+
+def calibration_figure(worst: list[float], alarms: list, detections: list):
+    """Left: the largest BIC drop each clean flight reached, against the threshold (what the gap
+    rule then had to reject). Right: named or not, per effect, against its magnitude."""
+    from zgtool.figures import new_figure
+
+    fig = new_figure(11, 4.2)
+    ax0, ax1 = fig.subplots(1, 2)
+    order = np.sort(np.asarray(worst))
+    ax0.semilogy(np.arange(1, order.size + 1), np.maximum(order, 0.1), "o", ms=4, label="clean flight")
+    ax0.axhline(DETECTION_DELTA_BIC, color="C3", ls="--", label=f"threshold {DETECTION_DELTA_BIC:g}")
+    ax0.set_xlabel("clean flight, sorted (count)")
+    ax0.set_ylabel("largest BIC drop (unitless; <= 0.1 shown at 0.1)")
+    ax0.set_title(f"false alarms: {len(alarms)} of {len(worst)} (the gap rule rejects the rest)")
+    ax0.legend(loc="upper left", fontsize=8)
+    names = list(dict.fromkeys(d[0] for d in detections))
+    for row, name in enumerate(names):
+        for _, value, named in (d for d in detections if d[0] == name):
+            base = NOMINAL.get(name)
+            x = value / base if base else value
+            ax1.plot(x, row, "o", ms=7, color="C2" if named else "C3", fillstyle="full" if named else "none")
+    ax1.set_yticks(range(len(names)), names, fontsize=8)
+    ax1.set_xscale("log")
+    ax1.set_xlabel("magnitude (ratio to the vehicle file, or the SI value)")
+    ax1.set_ylabel("effect (category)")
+    ax1.set_title("named (filled) or not (open)")
+    return fig
+
+
+#: Nominal values for the ratio axis (effects that scale a vehicle number); others plot their value.
+NOMINAL = {"servo_lag": 0.075, "servo_deadband": 5.0}
 
 
 if __name__ == "__main__":
