@@ -33,7 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(os.environ.get("ZGTOOL_ROOT", Path(__file__).resolve().parents[1]))
-SHARED = Path("/work/shared")
+#: The shared folder beside the checkout (SPEC: ../shared), or $ZGTOOL_SHARED.
+SHARED = Path(os.environ.get("ZGTOOL_SHARED", ROOT.parent / "shared"))
 MEMORY_LIMIT_BYTES = 4 * 1024 ** 3
 
 #: Which expected outcome accepts which observed class.
