@@ -81,14 +81,6 @@ def load_vehicle_opt(path: Path | None):
     return load_vehicle(path)
 
 
-def refuse_overwrite_input(inputs, outputs) -> None:
-    """Inputs are never overwritten: refuse an output path that is one of the inputs."""
-    ins = {Path(p).resolve() for p in inputs if p is not None}
-    for out in outputs:
-        if out is not None and Path(out).resolve() in ins:
-            raise ZgtoolError(f"{out}: output would overwrite an input file")
-
-
 def write_json_opt(path: Path | None, result: dict) -> None:
     if path is not None:
         from zgtool.io.atomic import write_json

@@ -220,16 +220,6 @@ def rotation_matrices(q: np.ndarray) -> np.ndarray:
     return np.stack([np.asarray(rotation_matrix(*row)).reshape(3, 3) for row in q])
 
 
-def model_servo_positions(data: ReplayData, vehicle, time_constant_s: float | None = None,
-                          deadband_us: float | None = None, delay_s: float | None = None) -> np.ndarray:
-    """Decimated, low-passed servo positions (us) from the commands through the servo model.
-
-    The lag state starts at the first read-back position when the log has one (else at rest on
-    the first command), so the start-up is not mistaken for an effect.
-    """
-    return data.lowpass_decimate(full_servo_positions(data, vehicle, time_constant_s, deadband_us, delay_s))
-
-
 def servo_defaults(vehicle) -> tuple[float, float, float]:
     """(time constant s, deadband us, delay s) the vehicle's model uses, its [effects] included."""
     a = actuator_params(vehicle, build_model(vehicle))   # the plant's rule (zgtool.dynamics.model)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import write_text
+from zgtool.io.structured import read_toml
 from zgtool.vehicle.load import load_vehicle, reference_vehicle_path
 
 _PATH_KEYS = ("stand_csv", "fit_json")
@@ -41,8 +42,7 @@ def _value(v) -> str:
 def vehicle_toml_text(vehicle, effects: dict, note: str = "") -> str:
     """TOML text of ``vehicle``'s file with ``effects`` ({name: {param: value}}) merged in."""
     path = _source_path(vehicle)
-    with open(path, "rb") as fh:
-        doc = tomllib.load(fh)
+    doc = read_toml(path, "vehicle file")
     merged = {k: dict(v) for k, v in doc.get("effects", {}).items()}
     for name, params in effects.items():
         merged.setdefault(name, {}).update({k: float(v) for k, v in params.items()})

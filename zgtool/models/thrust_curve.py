@@ -6,9 +6,7 @@ computer's inversion evaluate it."""
 from __future__ import annotations
 
 import bisect
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -172,12 +170,10 @@ class ThrustCurveFit:
 
     @classmethod
     def from_json(cls, path) -> "ThrustCurveFit":
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ZgtoolError(f"{path}: row {exc.lineno}: not valid JSON ({exc.msg})") from None
-        return cls.from_dict(d, str(path))
+        """Read a fit file through zgtool's one JSON reader (encoding, nesting and syntax checked)."""
+        from zgtool.io.structured import read_json
+
+        return cls.from_dict(read_json(path, "fit file"), str(path))
 
 
 _CORE_KEYS = {"kind", "version", "source", "model", "rmse_n", "invertible_range_us", "thrust_range_n",

@@ -31,7 +31,7 @@ MEDIAN_BAND_G = (0.5, 2.0)
 #: Median sample intervals of accelerometer logs: 1 Hz (a slow logger) to 100 kHz.
 INTERVAL_BAND_S = (1.0e-5, 1.0)
 #: A stretch at the start or end of a log is "at rest" when |a| varies by less than this share:
-#: the real ULogs in ../shared sit at 0.15-0.75 %, hand-held phones before a drop at 2-13 % (those
+#: the project's six real PX4 ULogs sit at 0.15-0.75 %, hand-held phones before a drop at 2-13 % (those
 #: are judged on their median instead), a free fall with a 0.1-g offset and 2 mg of noise at 2 %.
 REST_STRETCH_S = 1.0
 REST_SPREAD = 0.02

@@ -8,7 +8,7 @@ from importlib import resources
 from pathlib import Path
 
 from zgtool.errors import ZgtoolError
-from zgtool.io.structured import read_json, read_toml
+from zgtool.io.structured import read_toml
 from zgtool.models.thrust_curve import ThrustCurveFit
 from zgtool.sysid.thrust import fit_stand_file_cached
 from zgtool.vehicle.params import (Airframe, Geofence, Imu, Mission, PayloadAccelerometer, Rotor, Servo,
@@ -83,7 +83,7 @@ def resolve_thrust_curve(spec: ThrustCurveSpec) -> ThrustCurveSpec:
         return spec
     if spec.fit_json is not None:
         try:
-            curve = ThrustCurveFit.from_dict(read_json(spec.fit_json, "fit file"), str(spec.fit_json))
+            curve = ThrustCurveFit.from_json(spec.fit_json)
         except (UnicodeDecodeError, RecursionError, ValueError, TypeError, KeyError, AttributeError) as exc:
             raise ZgtoolError(f"[thrust_curve] fit_json: {spec.fit_json}: not a fit file written by "
                               f"`zgtool sysid thrust --fit-out` ({type(exc).__name__})") from None
