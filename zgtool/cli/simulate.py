@@ -147,8 +147,11 @@ def _single(veh, gain_set, config, seed, out, json, overwrite) -> None:
 def _requirement_line(result, veh) -> str:
     """The seed's requirement in one line (abstract: at least 4 s at 1e-3 g), true and measured."""
     from zgtool.io.flightlog import PAYLOAD_ACC
+    from zgtool.report.assess import scored_accelerometer
 
-    m, sensor = veh.mission, ("payload accelerometer" if all(c in result.log for c in PAYLOAD_ACC) else "IMU")
+    # the sensor the score read, by the report's own rule
+    payload = scored_accelerometer(result.log, veh)[0] == PAYLOAD_ACC
+    m, sensor = veh.mission, ("payload accelerometer" if payload else "IMU")
     return (f"{m.required_duration_s:.1f} s required at {m.microgravity_threshold_g:g} g: held "
             f"{result.score_true.longest_window_s:.2f} s true / {result.score.longest_window_s:.2f} s measured "
             f"({sensor})")
