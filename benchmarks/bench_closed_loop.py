@@ -90,38 +90,63 @@ def minimal_quadrotor(n_steps, h):
 
 def time_minimal(seconds: float) -> tuple[float, int]:
     n = int(round(seconds / DT_S))
-    minimal_quadrotor(10, DT_S)                     # compile (or load the cache) first
     t0 = time.perf_counter()
     minimal_quadrotor(n, DT_S)
     return time.perf_counter() - t0, n
 
 
-def time_mission() -> tuple[float, int, float]:
-    from zgtool.sim.simulator import SimConfig, simulate_mission
+def _mission_setup():
+    from zgtool.sim.simulator import SimConfig, prepare
     from zgtool.tuning.defaults import resolve_gains
     from zgtool.vehicle import load_vehicle
 
     vehicle = load_vehicle()
     gains = resolve_gains(vehicle)
-    simulate_mission(vehicle, gains, SimConfig(max_time_s=2.0), np.random.default_rng(0))   # warm
+    return vehicle, gains, SimConfig(), prepare
+
+
+def time_mission(engine: str, setup) -> tuple[float, float, int]:
+    """(wall of the loop alone, wall of the whole simulate_mission call, steps) of the reference
+    mission: the loop alone excludes building the objects (prepare) and the FlightLog."""
+    from zgtool.sim.kernel.pack import fly_compiled
+    from zgtool.sim.simulator import simulate_mission_python
+
+    vehicle, gains, cfg, prepare = setup
     t0 = time.perf_counter()
-    out = simulate_mission(vehicle, gains, SimConfig(), np.random.default_rng(0))
-    wall = time.perf_counter() - t0
-    flown_s = float(out.log.t_s[-1] - out.log.t_s[0])
-    return wall, int(round(flown_s / DT_S)), flown_s
+    prep = prepare(vehicle, gains, cfg, np.random.default_rng(0))
+    t1 = time.perf_counter()
+    out = (fly_compiled if engine == "compiled" else simulate_mission_python)(prep, cfg)
+    t2 = time.perf_counter()
+    return t2 - t1, t2 - t0, len(out.log.t_s)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated time of the minimal quadrotor")
+    ap.add_argument("--repeats", type=int, default=7, help="alternating runs of each; medians are printed")
     args = ap.parse_args()
-    wall_m, steps_m, flown_s = time_mission()
-    wall_q, steps_q = time_minimal(args.seconds)
-    rate_m, rate_q = steps_m / wall_m, steps_q / wall_q
-    print(f"{'loop':34s} {'steps/s':>12s} {'x real time':>12s} {'us/step':>9s}")
-    print(f"{'zgtool reference mission':34s} {rate_m:12.0f} {flown_s / wall_m:12.1f} {1e6 / rate_m:9.2f}")
-    print(f"{'minimal compiled quadrotor':34s} {rate_q:12.0f} {args.seconds / wall_q:12.1f} {1e6 / rate_q:9.3f}")
-    print(f"ratio minimal / zgtool: {rate_q / rate_m:.0f}x  (target of issue 13: within 10x, >= 2000x real time)")
+    setup = _mission_setup()
+    minimal_quadrotor(10, DT_S)                     # compile (or load the cache) first
+    time_mission("compiled", setup)
+    rows = {"compiled": [], "whole": [], "minimal": []}
+    python = time_mission("python", setup)         # the readable reference: one run is enough
+    for _ in range(args.repeats):
+        loop_s, whole_s, steps = time_mission("compiled", setup)
+        rows["compiled"].append(steps / loop_s)
+        rows["whole"].append(steps / whole_s)
+        wall_q, steps_q = time_minimal(args.seconds)
+        rows["minimal"].append(steps_q / wall_q)
+    med = {k: float(np.median(v)) for k, v in rows.items()}
+    print(f"{'loop (medians of ' + str(args.repeats) + ', alternating)':44s} {'steps/s':>11s} {'x real time':>12s} "
+          f"{'us/step':>8s}")
+    for name, rate in (("zgtool mission, compiled loop", med["compiled"]),
+                       ("zgtool mission, whole simulate_mission call", med["whole"]),
+                       ("zgtool mission, Python reference loop", python[2] / python[0]),
+                       ("minimal compiled quadrotor", med["minimal"])):
+        print(f"{name:44s} {rate:11.0f} {rate * DT_S:12.0f} {1e6 / rate:8.2f}")
+    print(f"ratio minimal / zgtool compiled loop: {med['minimal'] / med['compiled']:.1f}x; compiled / Python "
+          f"reference: {med['compiled'] / (python[2] / python[0]):.0f}x  (issue 13's target: >= 2000x real time, "
+          "within 10x of the minimal quadrotor)")
 
 
 if __name__ == "__main__":

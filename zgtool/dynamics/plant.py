@@ -128,7 +128,7 @@ _P_DROOP, _P_GK, _P_GC = (_LAYOUT[k] for k in ("droop_per_j", "ground_k_n_per_m"
 
 
 #: The ISA law (zgtool.atmosphere.isa_formula) compiled for the kernels.
-air_density_k = njit(cache=True)(isa_formula)
+air_density_k = njit(cache=True, error_model="numpy")(isa_formula)
 
 
 def air_density(altitude_m: float) -> float:
@@ -136,7 +136,7 @@ def air_density(altitude_m: float) -> float:
     return isa_density(altitude_m)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lookup_k(table, lo, step, position):
     last = table.shape[0] - 1
     s = (position - lo) / step
@@ -155,7 +155,7 @@ def curve_lookup(p: PlantParams, position_us: float) -> tuple[float, float]:
     return _lookup_k(tt, pv[_P_LO], pv[_P_STEP], position_us), _lookup_k(qt, pv[_P_LO], pv[_P_STEP], position_us)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rotation_k(qw, qx, qy, qz, r):
     # body -> NED rotation matrix, row-major (zgtool.dynamics.quaternion.rotation_matrix)
     r[0] = 1 - 2 * (qy * qy + qz * qz)
@@ -169,7 +169,7 @@ def _rotation_k(qw, qx, qy, qz, r):
     r[8] = 1 - 2 * (qx * qx + qy * qy)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rotor_loads_k(x, u, pv, tt, qt, density, climb_mps, height_m, thrusts, torques):
     """Thrust (N, along body -z) and reaction-torque magnitude (N m) per rotor; returns power (W)."""
     ratio = density / pv[_P_RHO_STAND]
@@ -202,7 +202,7 @@ def _rotor_loads_k(x, u, pv, tt, qt, density, climb_mps, height_m, thrusts, torq
     return power
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques):
     """Fill fm = (fx, fy, fz, mx, my, mz): non-gravitational body force and moment; returns power."""
     _rotation_k(x[6], x[7], x[8], x[9], r)
@@ -244,12 +244,19 @@ def _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques):
     return power
 
 
-@njit(cache=True)
+#: Work rows of one fixed step (four stages, a trial state, the derivative's scratch: rotation,
+#: forces and moments, rotor thrusts and torques), N_STATE floats each.
+STEP_WORK_ROWS = 9
+
+
+@njit(cache=True, error_model="numpy")
 def _derivative_k(x, u, pv, tt, qt, out):
-    r = np.empty(9)
-    fm = np.empty(6)
-    thrusts = np.empty(4)
-    torques = np.empty(4)
+    _derivative_into_k(x, u, pv, tt, qt, out, np.empty(9), np.empty(6), np.empty(4), np.empty(4))
+
+
+@njit(cache=True, error_model="numpy")
+def _derivative_into_k(x, u, pv, tt, qt, out, r, fm, thrusts, torques):
+    """dx/dt into out, with the caller's scratch arrays (no allocation in the compiled loop)."""
     power = _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques)
     bu, bv, bw = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -275,38 +282,52 @@ def _derivative_k(x, u, pv, tt, qt, out):
     out[17] = power
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_steps(x, u, pv, tt, qt, h, n):
     """n classic RK4 steps of size h (tableau as zgtool.dynamics.integrators.rk4_step)."""
-    k1, k2, k3, k4, xt = np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE)
+    return rk4_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)))
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_steps_into(x, u, pv, tt, qt, h, n, work):
+    """rk4_steps with the caller's work array (STEP_WORK_ROWS x N_STATE): the compiled loop's form."""
+    k1, k2, k3, k4, xt = work[0], work[1], work[2], work[3], work[4]
+    r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
     for _ in range(n):
-        _derivative_k(x, u, pv, tt, qt, k1)
+        _derivative_into_k(x, u, pv, tt, qt, k1, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k1[j]
-        _derivative_k(xt, u, pv, tt, qt, k2)
+        _derivative_into_k(xt, u, pv, tt, qt, k2, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k2[j]
-        _derivative_k(xt, u, pv, tt, qt, k3)
+        _derivative_into_k(xt, u, pv, tt, qt, k3, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + h * k3[j]
-        _derivative_k(xt, u, pv, tt, qt, k4)
+        _derivative_into_k(xt, u, pv, tt, qt, k4, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bs3_steps(x, u, pv, tt, qt, h, n):
     """n Bogacki-Shampine 3 steps (tableau as zgtool.dynamics.integrators.bs3_step)."""
-    k1, k2, k3, xt = np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE)
+    return bs3_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)))
+
+
+@njit(cache=True, error_model="numpy")
+def bs3_steps_into(x, u, pv, tt, qt, h, n, work):
+    """bs3_steps with the caller's work array (STEP_WORK_ROWS x N_STATE)."""
+    k1, k2, k3, xt = work[0], work[1], work[2], work[4]
+    r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
     for _ in range(n):
-        _derivative_k(x, u, pv, tt, qt, k1)
+        _derivative_into_k(x, u, pv, tt, qt, k1, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k1[j]
-        _derivative_k(xt, u, pv, tt, qt, k2)
+        _derivative_into_k(xt, u, pv, tt, qt, k2, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.75 * h * k2[j]
-        _derivative_k(xt, u, pv, tt, qt, k3)
+        _derivative_into_k(xt, u, pv, tt, qt, k3, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h * (2.0 / 9.0 * k1[j] + 1.0 / 3.0 * k2[j] + 4.0 / 9.0 * k3[j])
     return x

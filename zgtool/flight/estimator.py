@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 #: Initial 1-sigma of the states: drag coefficient (the flight computer's DRAG_UNCERTAINTY is 2
 #: sigma of 15 %), thrust curve (a stand fit at another density and day: 5 %), bias after the
@@ -43,13 +42,17 @@ WALK_PER_RTS = (0.01, 0.005, 1e-4)
 
 
 class ZeroGModelEstimator:
-    """States [d_drag, d_thrust, bias_mps2]; ``update`` once per control step in the boost and coast."""
+    """States [d_drag, d_thrust, bias_mps2]; ``update`` once per control step in the boost and coast.
+
+    The state and covariance are plain lists and the update is written out in scalar loops
+    (``kalman_update``): the compiled closed loop (zgtool.sim.kernel.estimate_k) repeats the
+    same sums in the same order, so the two agree to the last bit."""
 
     def __init__(self, mass_kg: float, dt: float, accel_sigma_mps2: float, thrust_sigma_n: float):
         self.mass = mass_kg
-        self.x = np.zeros(3)
-        self.P = np.diag(np.square(INITIAL_SIGMA))
-        self.Q = np.diag(np.square(WALK_PER_RTS)) * dt
+        self.x = [0.0, 0.0, 0.0]
+        self.P = [[s * s if i == j else 0.0 for j in range(3)] for i, s in enumerate(INITIAL_SIGMA)]
+        self.q_diag = [w * w * dt for w in WALK_PER_RTS]
         self.r_accel = accel_sigma_mps2 ** 2
         self.thrust_sigma_n = thrust_sigma_n
 
@@ -69,23 +72,36 @@ class ZeroGModelEstimator:
         """One predict and update: ``drag_n`` the modelled body-z drag force (N, down +),
         ``thrust_n`` the curve's thrust at the measured servo positions (N, up +)."""
         m = self.mass
-        self.P += self.Q
-        h = np.array([drag_n / m, -thrust_n / m, 1.0])
-        y = accel_z - (drag_n - thrust_n) / m - h @ self.x
+        h = (drag_n / m, -thrust_n / m, 1.0)
         r = self.r_accel + (self.thrust_sigma_n / m) ** 2
-        ph = self.P @ h
-        k = ph / (h @ ph + r)
-        self.x += k * y
-        # Joseph form keeps P symmetric and positive (Simon 2006, eq. 5.19)
-        i_kh = np.eye(3) - np.outer(k, h)
-        self.P = i_kh @ self.P @ i_kh.T + r * np.outer(k, k)
+        kalman_update(self.x, self.P, self.q_diag, h, accel_z - (drag_n - thrust_n) / m, r)
 
     def feedforward_n(self, drag_n: float) -> float:
         """Thrust (model curve, N up) that cancels the drag as the filter believes it is."""
         return drag_n * (1.0 + self.x[0]) / max(1.0 + self.x[1], 0.5)
 
     def sigma(self) -> tuple[float, float, float]:
-        return tuple(math.sqrt(max(v, 0.0)) for v in np.diag(self.P))
+        return tuple(math.sqrt(max(self.P[i][i], 0.0)) for i in range(3))
+
+
+def kalman_update(x: list[float], p: list[list[float]], q_diag, h, z: float, r: float) -> None:
+    """One predict (P += diag(q)) and update of a 3-state filter with a scalar measurement z = h x
+    + v, var(v) = r, in place: K = P h / (h P h + r), x += K (z - h x), and the Joseph form
+    P = (I - K h) P (I - K h)^T + r K K^T, which keeps P symmetric and positive (Simon 2006,
+    eq. 5.19)."""
+    for i in range(3):
+        p[i][i] += q_diag[i]
+    y = z - (h[0] * x[0] + h[1] * x[1] + h[2] * x[2])
+    ph = [p[i][0] * h[0] + p[i][1] * h[1] + p[i][2] * h[2] for i in range(3)]
+    s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
+    k = [ph[i] / s for i in range(3)]
+    for i in range(3):
+        x[i] += k[i] * y
+    a = [[(1.0 if i == j else 0.0) - k[i] * h[j] for j in range(3)] for i in range(3)]
+    b = [[a[i][0] * p[0][j] + a[i][1] * p[1][j] + a[i][2] * p[2][j] for j in range(3)] for i in range(3)]
+    for i in range(3):
+        for j in range(3):
+            p[i][j] = b[i][0] * a[j][0] + b[i][1] * a[j][1] + b[i][2] * a[j][2] + r * k[i] * k[j]
 
 
 class WindEstimator:

@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from zgtool.atmosphere import isa_density
 from zgtool.constants import G0
@@ -49,6 +50,7 @@ from zgtool.errors import ZgtoolError
 _TINY = 1e-12  # k H or k w^2/g below this: the drag correction is below round-off, use vacuum forms
 
 
+@njit(cache=True, error_model="numpy")
 def climb(w0: float, k: float, g: float = G0) -> tuple[float, float]:
     """(height gained, time) of an unpowered climb at w0 >= 0 m/s with drag k (1/m) to the apex."""
     x = k * w0 * w0 / g
@@ -58,6 +60,7 @@ def climb(w0: float, k: float, g: float = G0) -> tuple[float, float]:
     return math.log1p(x) / (2.0 * k), math.atan(z) / math.sqrt(g * k)
 
 
+@njit(cache=True, error_model="numpy")
 def fall_time(height_m: float, w0: float, k: float, g: float = G0) -> float:
     """Time to fall ``height_m`` >= 0 starting at downward speed w0 >= 0 with drag k (1/m)."""
     if height_m <= 0.0:
@@ -78,10 +81,50 @@ def fall_time(height_m: float, w0: float, k: float, g: float = G0) -> float:
     return height_m / w0  # exactly at terminal speed
 
 
+@njit(cache=True, error_model="numpy")
 def drift(speed_mps: float, time_s: float, c: float) -> float:
     """Horizontal distance after ``time_s`` from ``speed_mps`` with quadratic drag c (1/m)."""
     x = c * speed_mps * time_s
     return speed_mps * time_s if x < _TINY else math.log1p(x) / c
+
+
+@njit(cache=True, error_model="numpy")
+def predict_path(pos_n: float, pos_e: float, altitude_m: float, vel_n: float, vel_e: float, climb_mps: float,
+                 k_climb: float, k_fall: float, c_horizontal: float, g: float) -> tuple[float, float, float]:
+    """(apex_m, max_radius_m, fall_time_s) of the unpowered path from a state (module doc)."""
+    h = altitude_m if altitude_m > 0.0 else 0.0
+    if climb_mps > 0.0:
+        gain, t_up = climb(climb_mps, k_climb, g)
+        apex = h + gain
+        t = t_up + fall_time(apex, 0.0, k_fall, g)
+    else:
+        apex = h
+        t = fall_time(h, -climb_mps, k_fall, g)
+    r0 = math.hypot(pos_n, pos_e)
+    speed = math.hypot(vel_n, vel_e)
+    if speed == 0.0:
+        return apex, r0, t
+    # Straight line from p0 along v_h; distance to the origin is convex along it, so the
+    # farthest point is one of the two ends.
+    d = drift(speed, t, c_horizontal) / speed
+    r1 = math.hypot(pos_n + d * vel_n, pos_e + d * vel_e)
+    return apex, (r0 if r0 > r1 else r1), t
+
+
+@njit(cache=True, error_model="numpy")
+def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float):
+    """(inside, inside_critical, inside_nominal, radius, altitude, apex, max radius, fall time) of
+    one NED state; ``fence`` is ``Geofence.constants``. Plain floats in and out, compiled (as are
+    the path functions above), so one source serves ``check``, the track check and the compiled
+    closed loop (zgtool.sim.kernel)."""
+    radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
+    alt = -pd
+    r = math.hypot(pn, pe)
+    inside = r <= radius and alt <= ceiling and (floor <= 0.0 or alt >= floor)
+    apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g)
+    critical = inside and apex <= ceiling - margin and r_max <= radius - margin
+    nominal = inside and r <= cone0 + (alt if alt > 0.0 else 0.0) * slope
+    return inside, critical, nominal, r, alt, apex, r_max, t_fall
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,37 +190,23 @@ class Geofence:
         self.k_fall = hi * rho_max * air.drag_coefficient * air.planform_area_m2 * per_mass
         self.c_horizontal = lo * rho_min * air.lateral_drag_area_m2 * per_mass
 
+    @property
+    def constants(self) -> tuple:
+        """The fence's floats in ``classify``'s order."""
+        return (self.radius_m, self.ceiling_m, self.floor_m, self.margin_m, self.cone_base_radius_m, self.cone_slope,
+                self.g, self.k_climb, self.k_fall, self.c_horizontal)
+
     def predict(self, pos_n: float, pos_e: float, altitude_m: float, vel_n: float, vel_e: float,
                 climb_mps: float) -> tuple[float, float, float]:
         """(apex_m, max_radius_m, fall_time_s) of the unpowered path from this state."""
-        h = altitude_m if altitude_m > 0.0 else 0.0
-        if climb_mps > 0.0:
-            gain, t_up = climb(climb_mps, self.k_climb, self.g)
-            apex = h + gain
-            t = t_up + fall_time(apex, 0.0, self.k_fall, self.g)
-        else:
-            apex = h
-            t = fall_time(h, -climb_mps, self.k_fall, self.g)
-        r0 = math.hypot(pos_n, pos_e)
-        speed = math.hypot(vel_n, vel_e)
-        if speed == 0.0:
-            return apex, r0, t
-        # Straight line from p0 along v_h; distance to the origin is convex along it, so the
-        # farthest point is one of the two ends.
-        d = drift(speed, t, self.c_horizontal) / speed
-        r1 = math.hypot(pos_n + d * vel_n, pos_e + d * vel_e)
-        return apex, (r0 if r0 > r1 else r1), t
+        return predict_path(pos_n, pos_e, altitude_m, vel_n, vel_e, climb_mps, self.k_climb, self.k_fall,
+                            self.c_horizontal, self.g)
 
     def check(self, pos_ned, vel_ned) -> GeofenceStatus:
         """Classify one state (NED position in m and velocity in m/s, origin under the launch point)."""
-        pn, pe, pd = float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2])  # (numpy in, plain bools out)
-        vn, ve, vd = float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2])
-        alt = -pd
-        r = math.hypot(pn, pe)
-        inside = r <= self.radius_m and alt <= self.ceiling_m and (self.floor_m <= 0.0 or alt >= self.floor_m)
-        apex, r_max, t_fall = self.predict(pn, pe, alt, vn, ve, -vd)
-        critical = (inside and apex <= self.ceiling_m - self.margin_m and r_max <= self.radius_m - self.margin_m)
-        nominal = inside and r <= self.cone_base_radius_m + (alt if alt > 0.0 else 0.0) * self.cone_slope
+        inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(
+            self.constants, float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2]),  # numpy in, plain bools out
+            float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2]))
         action = "terminate" if not critical else ("abort" if not nominal else "none")
         return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall)
 
@@ -192,12 +221,20 @@ class Geofence:
         bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1))
         if bad.any():
             raise ZgtoolError(f"geofence: non-finite position or velocity in row {int(np.argmax(bad))}")
-        first = {"fence": None, "critical": None, "nominal": None}
-        for tk, p, v in zip(t.tolist(), pos.tolist(), vel.tolist()):
-            st = self.check(p, v)
-            for key, ok in (("fence", st.inside_geofence), ("critical", st.inside_critical),
-                            ("nominal", st.inside_nominal)):
-                if not ok and first[key] is None:
-                    first[key] = tk
-        return GeofenceTrack(first["fence"] is None, float(np.hypot(pos[:, 0], pos[:, 1]).max()),
-                             float((-pos[:, 2]).max()), first["fence"], first["critical"], first["nominal"])
+        first = _first_breaches_k(self.constants, pos, vel)
+        when = [None if i < 0 else float(t[i]) for i in first]
+        return GeofenceTrack(when[0] is None, float(np.hypot(pos[:, 0], pos[:, 1]).max()),
+                             float((-pos[:, 2]).max()), when[0], when[1], when[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _first_breaches_k(fence, pos, vel):
+    """Index of the first sample outside the geofence, the critical and the nominal volume (-1: none)."""
+    first = np.full(3, -1)
+    for i in range(pos.shape[0]):
+        inside, critical, nominal = classify(fence, pos[i, 0], pos[i, 1], pos[i, 2], vel[i, 0], vel[i, 1],
+                                             vel[i, 2])[:3]
+        for j, ok in enumerate((inside, critical, nominal)):
+            if not ok and first[j] < 0:
+                first[j] = i
+    return first

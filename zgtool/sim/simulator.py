@@ -1,155 +1,60 @@
 """Fly one mission in the 6-DOF simulator: plant at a fixed step, flight computer at the
-controller (IMU) rate, everything logged as a FlightLog (SPEC section 4.1 channels)."""
+controller (IMU) rate, everything logged as a FlightLog (SPEC section 4.1 channels).
+
+Two engines fly the same mission: ``"compiled"`` (default), the whole closed loop in one numba
+function (zgtool.sim.kernel), and ``"python"``, the readable reference below, whose objects
+(FlightComputer, ServoChain, SensorModel, GustModel) are the physics as written down. They are
+built once by ``prepare``; the compiled engine copies their parameters into its vectors, and the
+tests fly whole missions through both and compare every channel and event.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from zgtool.control.gains import GainSet
-from zgtool.constants import G0
-from zgtool.dynamics.integrators import INTEGRATORS
-from zgtool.dynamics.plant import N_STATE, STEPPERS, specific_force
+from zgtool.dynamics.model import VehicleModel, build_model
+from zgtool.dynamics.plant import STEPPERS, specific_force
 from zgtool.dynamics.quaternion import normalize
-from zgtool.errors import ParameterError, require_in_range
-from zgtool.flight.mission import MissionMode
-from zgtool.io.flightlog import ACC, GYRO, PAYLOAD_ACC, POS, QUAT, SERVO_CMD, SERVO_POS, VEL, FlightLog
-from zgtool.sim.actuators import FaultKind, FaultSpec, ServoChain
+from zgtool.errors import ParameterError
 from zgtool.flight.flight_computer import FlightComputer
-from zgtool.dynamics.model import build_model
-from zgtool.sim.sensors import GustModel, SensorModel, ned_velocity
+from zgtool.flight.mission import MissionMode
+from zgtool.io.flightlog import PAYLOAD_ACC, FlightLog
+from zgtool.sim.actuators import ServoChain
+from zgtool.sim.outcome import (DT_MAX_S, DT_MIN_S, GROUND_SETTLE_ITERATIONS, MAX_TIME_MAX_S,  # noqa: F401
+                                MAX_TIME_MIN_S, SEED_MAX, TRUE_ACC, LOG_NAMES, WIND_MAX_MPS, FaultResult, SimConfig,
+                                SimOutcome, StatePoint, fault_report, initial_state)
+from zgtool.sim.sensors import GustModel, SensorModel
 
-TRUE_ACC = ("true_acc_x_mps2", "true_acc_y_mps2", "true_acc_z_mps2")
-#: Plant step bounds (s): the seed's 0.004 s is the default; below 1e-4 s a mission takes 40x
-#: the default's run time for no visible change, above 0.02 s RK4 misses the servo lag.
-DT_MIN_S, DT_MAX_S = 1e-4, 0.02
-#: Simulated time limit bounds (s): the mission needs seconds; an hour of flight is ~6 min of CPU.
-MAX_TIME_MIN_S, MAX_TIME_MAX_S = 1.0, 3600.0
-#: Seeds are NumPy SeedSequence entropy, a non-negative integer; 32 bits as most tools take.
-SEED_MAX = 2 ** 32 - 1
-#: Newton steps that settle the vehicle on its ground contact at t = 0 (the first lands within
-#: the ground effect's height dependence of the sag, the next two within rounding).
-GROUND_SETTLE_ITERATIONS = 3
-#: Largest mean wind or gust sigma accepted (m/s): far past what the vehicle could fly in.
-WIND_MAX_MPS = 100.0
+#: The engines ``simulate_mission`` accepts.
+ENGINES = ("compiled", "python")
 
 
-@dataclass(frozen=True)
-class SimConfig:
-    dt_s: float = 0.004                 # plant integration step (seed: 0.004 s)
-    integrator: str = "rk4"             # "rk4" or "bs3"
-    fixed_pitch: bool = False           # the seed's Fig. "fp" comparison vehicle
-    faults: tuple[FaultSpec, ...] = ()
-    max_time_s: float = 60.0
-    sensor_noise: bool = True
-    wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gust_sigma_mps: float = 0.0
-    gust_correlation_s: float = 2.0
-    linger_s: float = 1.0               # keep logging this long after the mission ends
-    pwm_quantization: bool = True       # False: fractional-us commands (noise budget, zgtool.sim.budget)
+@dataclass(eq=False)
+class Prepared:
+    """One mission's objects before the first step: the models, the flight computer, the plant
+    side (servo chain, sensors, gusts) and the initial state and plant input."""
 
-    def __post_init__(self):
-        if self.integrator not in INTEGRATORS:
-            raise ParameterError({"integrator": self.integrator}, f"must be one of {', '.join(INTEGRATORS)}")
-        require_in_range("dt_s", self.dt_s, DT_MIN_S, DT_MAX_S, "s")
-        require_in_range("max_time_s", self.max_time_s, MAX_TIME_MIN_S, MAX_TIME_MAX_S, "s")
-        for i, w in enumerate(self.wind_ned_mps):
-            require_in_range(f"wind_ned_mps[{i}]", w, -WIND_MAX_MPS, WIND_MAX_MPS, "m/s")
-        require_in_range("gust_sigma_mps", self.gust_sigma_mps, 0.0, WIND_MAX_MPS, "m/s")
-        require_in_range("gust_correlation_s", self.gust_correlation_s, 0.0, MAX_TIME_MAX_S, "s", lo_open=True)
-        require_in_range("linger_s", self.linger_s, 0.0, MAX_TIME_MAX_S, "s")
+    vehicle: object
+    truth: object
+    model: VehicleModel
+    fc: FlightComputer
+    chain: ServoChain
+    sensors: SensorModel
+    gusts: GustModel
+    x: np.ndarray
+    u: tuple
+    ctrl_dt: float
+    substeps: int
+    h: float
+    n_steps: int
 
 
-@dataclass(frozen=True)
-class FaultResult:
-    """One fault of a flight: an injected fault and when (if) the flight computer flagged it, or
-    a detection with no injected fault behind it (``kind`` None: a false alarm)."""
-
-    rotor: int
-    kind: FaultKind | None
-    injected_s: float | None
-    detected_s: float | None
-
-    @property
-    def false_alarm(self) -> bool:
-        return self.kind is None
-
-    def to_dict(self) -> dict:
-        return {"rotor": self.rotor, "kind": "false_alarm" if self.kind is None else str(self.kind),
-                "injected_s": self.injected_s, "detected_s": self.detected_s}
-
-
-@dataclass(frozen=True)
-class StatePoint:
-    """Where the (true) vehicle was at one instant: NED origin on the ground under the launch."""
-
-    t_s: float
-    north_m: float
-    east_m: float
-    altitude_m: float
-    speed_mps: float
-
-    @classmethod
-    def of(cls, t_s: float, x) -> StatePoint:
-        v = ned_velocity(x)
-        return cls(float(t_s), float(x[0]), float(x[1]), float(-x[2]), float(np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)))
-
-
-@dataclass(frozen=True, eq=False)
-class SimOutcome:
-    log: FlightLog
-    events: tuple[tuple[float, str], ...]
-    faults: tuple[FaultResult, ...]
-    exit_status: str
-    geofence_events: tuple[tuple[float, str], ...] = field(default=())
-    #: The true state when the flight computer first cut the motors (None: never cut).
-    motors_cut: StatePoint | None = None
-    #: The highest true state after the motors were cut (None: never cut).
-    apex_after_cut: StatePoint | None = None
-    #: The true state at the controller tick when the mission ended: the hand-back to the pilot
-    #: (completed, aborted), the last tick above the ground before a cut vehicle hit it
-    #: (terminated), or the last tick (timeout).
-    ended: StatePoint | None = None
-
-
-def initial_state(vehicle, model=None) -> list[float]:
-    """The state at t = 0: level, at the launch altitude and speed, servos at neutral (rotors
-    stopped for a fixed-pitch ``model``). Given the ``model``, a vehicle launched at rest from
-    the ground starts in the ground contact's static equilibrium, sagged by what of its weight
-    the rotors do not carry, so the accelerometer reads -g0 from the first sample."""
-    x = [0.0] * N_STATE
-    x[2] = -vehicle.mission.launch_altitude_m
-    x[5] = -vehicle.mission.launch_speed_mps
-    x[6] = 1.0
-    for i in range(4):
-        x[13 + i] = 0.0 if model is not None and model.fixed_pitch else vehicle.servo.neutral_us
-    if model is not None and x[2] >= 0.0 and x[5] == 0.0:
-        _rest_on_ground(x, model.plant)
-    return x
-
-
-def _rest_on_ground(x: list[float], plant) -> None:
-    """Set the sag x[2] where the contact spring carries the weight less the rotors' thrust:
-    body-z specific force -g0. Newton steps on sag with the spring's slope k / m (the contact is
-    linear in the sag; ground effect makes the thrust depend on height by far less)."""
-    k = plant.ground_k_n_per_m
-    if k <= 0.0:
-        return
-    rest = (*x[13:17], 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
-    for _ in range(GROUND_SETTLE_ITERATIONS):
-        x[2] += plant.mass_kg * (G0 + specific_force(0.0, x, rest, plant)[2]) / k
-
-
-def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), rng: np.random.Generator | None = None,
-                     progress: Callable[[float], None] | None = None, truth=None) -> SimOutcome:
-    """Fly the mission once. ``rng`` drives every random draw (sensor noise, gusts).
-
-    The flight computer knows ``vehicle`` (the vehicle file); the plant flies ``truth`` (default
-    the same vehicle), so dispersions and model errors show as the controller would meet them.
-    """
-    rng = np.random.default_rng(0) if rng is None else rng
+def prepare(vehicle, gains: GainSet, config: SimConfig, rng: np.random.Generator, truth=None) -> Prepared:
+    """Build the mission's objects; draws the sensors' initial estimator errors from ``rng``."""
     truth = vehicle if truth is None else truth
     model = build_model(truth, fixed_pitch=config.fixed_pitch)
     fc_model = model if truth is vehicle else build_model(vehicle, fixed_pitch=config.fixed_pitch)
@@ -158,23 +63,51 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
     if abs(substeps * config.dt_s - ctrl_dt) > 1e-9 * ctrl_dt:
         raise ParameterError({"dt_s": config.dt_s}, f"must divide the controller period {ctrl_dt:g} s "
                              "(1 / imu.rate_hz) into whole steps")
-    h = ctrl_dt / substeps
-    step = STEPPERS[config.integrator]
-    p = model.plant
-    pv, tt, qt = p.packed
     fc = FlightComputer(vehicle, fc_model, gains, ctrl_dt, config.pwm_quantization)
     x = np.array(initial_state(truth, model))
     chain = ServoChain(truth, model, ctrl_dt, config.faults, initial_us=x[13:17].tolist())
     sensors = SensorModel.for_vehicle(truth, model.effects.accel_bias_mps2, rng, config.sensor_noise)
     gusts = GustModel(config.wind_ned_mps, config.gust_sigma_mps, config.gust_correlation_s, ctrl_dt, rng)
     air_cd = truth.airframe.drag_coefficient
-    brake_cd = truth.airframe.air_brake_drag_coefficient
     u = (*x[13:17].tolist(), *[chain.inv_tau] * 4, 1.0, 1.0, 1.0, 1.0, air_cd, *config.wind_ned_mps)
+    return Prepared(vehicle, truth, model, fc, chain, sensors, gusts, x, u, ctrl_dt, substeps,
+                    ctrl_dt / substeps, int(config.max_time_s / ctrl_dt))
+
+
+def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), rng: np.random.Generator | None = None,
+                     progress: Callable[[float], None] | None = None, truth=None,
+                     engine: str = "compiled") -> SimOutcome:
+    """Fly the mission once. ``rng`` drives every random draw (sensor noise, gusts).
+
+    The flight computer knows ``vehicle`` (the vehicle file); the plant flies ``truth`` (default
+    the same vehicle), so dispersions and model errors show as the controller would meet them.
+    ``engine``: "compiled" (default) or "python", the same mission draw for draw (module doc).
+    """
+    if engine not in ENGINES:
+        raise ParameterError({"engine": engine}, f"must be one of {', '.join(ENGINES)}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    prepared = prepare(vehicle, gains, config, rng, truth)
+    if engine == "python":
+        return simulate_mission_python(prepared, config, progress)
+    from zgtool.sim.kernel.pack import fly_compiled
+
+    return fly_compiled(prepared, config, progress)
+
+
+def simulate_mission_python(prep: Prepared, config: SimConfig, progress=None) -> SimOutcome:
+    """The readable reference loop: one Python step of every object per controller tick."""
+    x, u = prep.x, prep.u
+    fc, chain, sensors, gusts = prep.fc, prep.chain, prep.sensors, prep.gusts
+    p = prep.model.plant
+    pv, tt, qt = p.packed
+    step = STEPPERS[config.integrator]
+    air_cd = prep.truth.airframe.drag_coefficient
+    brake_cd = prep.truth.airframe.air_brake_drag_coefficient
+    ctrl_dt = prep.ctrl_dt
     rec = _Recorder()
-    t, end_at, status = 0.0, None, "timeout"
+    end_at, status = None, "timeout"
     ending = _Ending()
-    n_steps = int(config.max_time_s / ctrl_dt)
-    for k in range(n_steps):
+    for k in range(prep.n_steps):
         t = k * ctrl_dt
         sf = specific_force(t, x, u, p)
         meas = sensors.measure(x, sf)
@@ -186,7 +119,7 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
         wind = gusts.step()
         u = (*targets, *inv_tau, *scale, brake_cd if decision.air_brake else air_cd, *wind)
         rec.add(t, x, meas, sf, decision)
-        step(x, np.array(u), pv, tt, qt, h, substeps)
+        step(x, np.array(u), pv, tt, qt, prep.h, prep.substeps)
         x[6:10] = normalize(x[6], x[7], x[8], x[9])
         if progress is not None and k % 250 == 0:
             progress(t)
@@ -198,7 +131,7 @@ def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), r
         elif t >= end_at:
             break
     status = status or "timeout"
-    faults = _fault_report(config.faults, fc.faults_detected)
+    faults = fault_report(config.faults, fc.faults_detected)
     return SimOutcome(rec.flight_log(), tuple(fc.mission.events), faults, status, tuple(fc.geofence_events),
                       ending.cut, ending.apex, ending.ended or ending.last)
 
@@ -228,21 +161,10 @@ def _finished(fc: FlightComputer, x) -> str | None:
     return None
 
 
-def _fault_report(injected, detected) -> tuple[FaultResult, ...]:
-    out = []
-    for f in injected:
-        hits = [t for rotor, t in detected if rotor == f.rotor and t >= f.t_s]
-        out.append(FaultResult(f.rotor, f.kind, f.t_s, hits[0] if hits else None))
-    for rotor, t in detected:
-        if not any(f.rotor == rotor and t >= f.t_s for f in injected):
-            out.append(FaultResult(rotor, None, None, t))
-    return tuple(out)
-
-
 class _Recorder:
     """Column-wise lists of what the flight log holds, one row per controller tick."""
 
-    NAMES = ACC + GYRO + QUAT + POS + VEL + SERVO_CMD + SERVO_POS + TRUE_ACC + ("mixer_level",)
+    NAMES = LOG_NAMES
 
     def __init__(self):
         self.t: list[float] = []

@@ -1,0 +1,245 @@
+"""The compiled flight computer step: zgtool.flight.flight_computer.FlightComputer.step with the
+same arithmetic in the same order (that class is the readable reference; the tests fly whole
+missions through both). Measurements come in the ``meas`` vector (``M_*`` slots below); the
+commands go out in ``cmd``; mission, geofence and fault events into their arrays."""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from zgtool.constants import G0
+from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
+from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M, GROUND_IDLE_FRACTION, MIN_YAW_EFFECTIVENESS_M,
+                                           WIND_DEADBAND_MPS, WIND_SETTLE_S)
+from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, inverse_position, lateral_acceleration,
+                                         mix, quantize, tilt_for_acceleration, yaw_effectiveness, zero_g_reset,
+                                         zero_g_step)
+from zgtool.sim.kernel.estimate_k import bias_observe, feedforward_n, model_update, wind_update
+from zgtool.sim.kernel.layout import FENCE_CRITICAL, FENCE_NOMINAL, FP, FS, REASON_CRITICAL, REASON_NOMINAL, \
+    REASON_SERVO, REASON_THRUST
+from zgtool.sim.kernel.safety_k import (ABORT, ASCENT, BRAKING, COUNTDOWN, HOLD, MANUAL, MICROGRAVITY, TERMINATE,
+                                        abort, detector_step, geofence_check, mission_step, terminate,
+                                        thrust_monitor_step)
+
+#: Slots of the measurement vector: gyro, accelerometer, attitude quaternion, position and
+#: velocity (NED), servo read-back, payload accelerometer (zeros without one).
+M_GYRO, M_ACC, M_Q, M_POS, M_VEL, M_SERVO, M_PAY, M_SIZE = 0, 3, 6, 10, 13, 16, 20, 23
+#: Work floats of one flight computer step (corrected readings, flags, rotation, torques,
+#: thrusts, positions), passed in so the compiled loop allocates nothing per step.
+FC_WORK = M_SIZE + 4 + 9 + 3 + 4 + 4
+_P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOUT["kt_n_per_radps2"]
+COAST_GAIN_POINTS = 24
+
+
+@njit(cache=True, error_model="numpy")
+def _body_z_speed(m):
+    qw, qx, qy, qz = m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]
+    return (2 * (qx * qz + qw * qy)) * m[M_VEL] + (2 * (qy * qz - qw * qx)) * m[M_VEL + 1] + \
+        (1 - 2 * (qx * qx + qy * qy)) * m[M_VEL + 2]
+
+
+@njit(cache=True, error_model="numpy")
+def _coast_drag_n(fp, m, density):
+    wb = _body_z_speed(m)
+    return -0.5 * density * fp[FP.PLANFORM] * fp[FP.CD] * wb * abs(wb)
+
+
+@njit(cache=True, error_model="numpy")
+def _static_thrust(fp, fpv, ftt, s):
+    if fp[FP.FIXED] != 0.0:
+        return fpv[_P_KT] * s * s
+    return _lookup_k(ftt, fpv[_P_LO], fpv[_P_STEP], s)
+
+
+@njit(cache=True, error_model="numpy")
+def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
+    """FlightComputer._coast_speed_gain: speed the decaying excess thrust still adds (m/s)."""
+    t_coast = feedforward_n(fs, _coast_drag_n(fp, m, density))
+    s0 = (m[M_SERVO] + m[M_SERVO + 1] + m[M_SERVO + 2] + m[M_SERVO + 3]) / 4.0
+    s_end = inverse_position(fp, icmd, t_coast / 4.0 / ratio)
+    tau = fp[FP.PLAN_TAU]
+    h = 4.0 * tau / COAST_GAIN_POINTS
+    gain = 0.0
+    for k in range(COAST_GAIN_POINTS):
+        s = s_end + (s0 - s_end) * math.exp(-(k + 0.5) * h / tau)
+        gain += (4.0 * _static_thrust(fp, fpv, ftt, s) * ratio - t_coast) / fp[FP.MASS] * h
+    return gain
+
+
+@njit(cache=True, error_model="numpy")
+def _drift_velocity(fp, fs):
+    wn, we = fs[FS.W_N], fs[FS.W_E]
+    speed = math.hypot(wn, we)
+    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
+        return 0.0, 0.0
+    scale = min(fp[FP.DRIFT_CAP], speed - WIND_DEADBAND_MPS) / speed
+    return wn * scale, we * scale
+
+
+@njit(cache=True, error_model="numpy")
+def _zero_g_accel_z(fp, m):
+    return m[M_PAY + 2] if fp[FP.HAS_PAYLOAD] != 0.0 else m[M_ACC + 2]
+
+
+@njit(cache=True, error_model="numpy")
+def _record_fault(fs, faults, rotor, t):
+    n = int(fs[FS.N_FAULTS])
+    if n < faults.shape[0]:
+        faults[n, 0], faults[n, 1] = rotor, t
+    fs[FS.N_FAULTS] = n + 1
+
+
+@njit(cache=True, error_model="numpy")
+def _record_fence(fs, fence, code, t):
+    n = int(fs[FS.N_FENCE])
+    if n < fence.shape[0]:
+        fence[n, 0], fence[n, 1] = t, code
+    fs[FS.N_FENCE] = n + 1
+
+
+@njit(cache=True, error_model="numpy")
+def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
+    """FlightComputer._monitor: servo detector, thrust monitor, geofence."""
+    if int(fs[FS.MODE]) == TERMINATE:
+        return
+    if fp[FP.D_ON] != 0.0:
+        detector_step(fp, fs, fs[FS.LAST_CMD:FS.LAST_CMD + 4], m[M_SERVO:M_SERVO + 4], flags)
+        for i in range(4):
+            if flags[i] != 0.0 and fs[FS.FC_FLAG + i] == 0.0:
+                _record_fault(fs, faults, i + 1, t)
+                abort(fs, ev, t, REASON_SERVO, i + 1.0)
+        for i in range(4):
+            fs[FS.FC_FLAG + i] = flags[i]
+    mode = int(fs[FS.MODE])
+    if fp[FP.M_ON] != 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING or mode == HOLD
+                               or mode == ABORT):
+        rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
+                                    m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, m, density))
+        if rotor != 0:
+            _record_fault(fs, faults, rotor, t)
+            abort(fs, ev, t, REASON_THRUST, float(rotor))
+    critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3])
+    mode = int(fs[FS.MODE])
+    if not critical:
+        _record_fence(fs, fence, FENCE_CRITICAL, t)
+        terminate(fs, ev, t, REASON_CRITICAL)
+    elif not nominal and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING):
+        _record_fence(fs, fence, FENCE_NOMINAL, t)
+        abort(fs, ev, t, REASON_NOMINAL, -1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _corrected(fp, fs, meas, m):
+    """The readings the flight computer uses, into m: the ground-calibrated accelerometer biases
+    removed (the payload sensor's on z only, as GroundBiasEstimator and FlightComputer.step do)."""
+    m[:] = meas
+    n = fs[FS.BIAS_N]
+    if n != 0.0:
+        for i in range(3):
+            m[M_ACC + i] = meas[M_ACC + i] - fs[FS.BIAS_SUM + i] / n
+    n = fs[FS.PBIAS_N]
+    if fp[FP.HAS_PAYLOAD] != 0.0 and n != 0.0:
+        m[M_PAY + 2] = meas[M_PAY + 2] - fs[FS.PBIAS_SUM + 2] / n
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def _euler(m):
+    qw, qx, qy, qz = m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]
+    roll = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    s = 2 * (qw * qy - qz * qx)
+    pitch = math.asin(max(-1.0, min(1.0, s)))
+    yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+@njit(cache=True, error_model="numpy")
+def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
+    """FlightComputer.step; returns (mode, cut, air_brake, mixer level); commands into cmd.
+    ``work``: FC_WORK floats of scratch."""
+    m, flags, r = work[0:M_SIZE], work[M_SIZE:M_SIZE + 4], work[M_SIZE + 4:M_SIZE + 13]
+    torque, rest = work[M_SIZE + 13:M_SIZE + 16], work[M_SIZE + 16:FC_WORK]
+    if int(fs[FS.MODE]) == COUNTDOWN:
+        bias_observe(fs, FS.BIAS_N, FS.BIAS_SUM, meas[M_ACC:M_ACC + 3], meas[M_Q:M_Q + 4])
+        if fp[FP.HAS_PAYLOAD] != 0.0:
+            bias_observe(fs, FS.PBIAS_N, FS.PBIAS_SUM, meas[M_PAY:M_PAY + 3], meas[M_Q:M_Q + 4])
+    _corrected(fp, fs, meas, m)
+    rpy = _euler(m)
+    alt, climb = -m[M_POS + 2], -m[M_VEL + 2]
+    density = air_density_k(alt)
+    ratio = density / fp[FP.STAND_RHO]
+    _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags)
+    mode = int(fs[FS.MODE])
+    if mode == ASCENT and alt > ESTIMATOR_CLEAR_M and fp[FP.HAS_PAYLOAD] != 0.0:
+        _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
+        wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
+    if (mode == ASCENT or mode == MICROGRAVITY) and alt > ESTIMATOR_CLEAR_M:
+        thrust = 0.0
+        for i in range(4):
+            thrust += _static_thrust(fp, fpv, ftt, m[M_SERVO + i])
+        model_update(fp, fs, _zero_g_accel_z(fp, m), _coast_drag_n(fp, m, density), ratio * thrust)
+    gain = _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio) if mode == ASCENT else 0.0
+    mode = mission_step(fp, fs, ev, t, alt, climb, gain, density)
+    if mode == TERMINATE:
+        for i in range(4):
+            cmd[i] = fs[FS.LAST_CMD + i] = fp[FP.NEUTRAL]
+        return mode, True, False, 0
+    if mode == MICROGRAVITY and fs[FS.ENTERED] == t:
+        zero_g_reset(fs, _zero_g_accel_z(fp, m))
+    collective, sp_roll, sp_pitch = _collective(fp, fs, mode, m, rpy, alt, climb, density, ratio)
+    attitude_step(fp, fs, sp_roll, sp_pitch, 0.0, rpy, m[M_GYRO:M_GYRO + 3], torque)
+    level = _allocate(fp, fs, icmd, idq, collective, torque, ratio, mode, cmd, rest)
+    return mode, False, mode == BRAKING, level
+
+
+@njit(cache=True, error_model="numpy")
+def _collective(fp, fs, mode, m, rpy, alt, climb, density, ratio):
+    """FlightComputer._collective: total thrust (N, up) and roll, pitch setpoints (rad)."""
+    mass = fp[FP.MASS]
+    weight = mass * G0
+    t_full = 4.0 * fp[FP.T_MAX] * ratio
+    up_f = max(-m[M_ACC + 2], 0.0)
+    if (mode == MANUAL or mode == COUNTDOWN) and fs[FS.COMPLETED] == 0.0:
+        return GROUND_IDLE_FRACTION * weight, 0.0, 0.0
+    if mode == MICROGRAVITY:
+        accel_z = _zero_g_accel_z(fp, m) - fs[FS.E_X + 2]
+        return zero_g_step(fp, fs, accel_z, feedforward_n(fs, _coast_drag_n(fp, m, density))), 0.0, 0.0
+    an, ae = lateral_acceleration((0.0, 0.0), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
+    vn, ve = _drift_velocity(fp, fs) if mode == ASCENT else (0.0, 0.0)
+    if vn != 0.0 or ve != 0.0:
+        an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m[M_VEL] - vn, m[M_VEL + 1] - ve))
+    if mode == ASCENT or mode == BRAKING:
+        roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
+        return t_full, roll, pitch
+    acc_up = altitude_hold(fp, fs, fp[FP.PARK], alt, climb)
+    tilt = math.cos(rpy[0]) * math.cos(rpy[1])
+    roll, pitch = tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
+    return mass * (G0 + acc_up) / max(tilt, 0.7), roll, pitch
+
+
+@njit(cache=True, error_model="numpy")
+def _allocate(fp, fs, icmd, idq, collective, torque, ratio, mode, cmd, work):
+    """FlightComputer._allocate with rotor_positions: mixer, inversion, compensator, rounding."""
+    per_rotor_n = collective / 4.0
+    kq = yaw_effectiveness(fp, idq, per_rotor_n / ratio)
+    yaw = torque[2] / (4.0 * kq) if abs(kq) > MIN_YAW_EFFECTIVENESS_M and mode != MICROGRAVITY else 0.0
+    u_lo, u_hi = fp[FP.T_MIN] * ratio, fp[FP.T_MAX] * ratio
+    if mode != MICROGRAVITY and per_rotor_n > 0.0:
+        u_lo = max(u_lo, 0.0)
+    thrusts, positions = work[0:4], work[4:8]
+    level = mix(torque[0] / (4.0 * fp[FP.ARM_Y]), torque[1] / (4.0 * fp[FP.ARM_X]), yaw, per_rotor_n, u_lo, u_hi,
+                thrusts)
+    if level < 0:
+        return level
+    for i in range(4):
+        positions[i] = inverse_position(fp, icmd, thrusts[i] / ratio)
+    compensate(fp, fs, positions, cmd)
+    for i in range(4):
+        if fp[FP.QUANTIZE] != 0.0:
+            cmd[i] = quantize(fp, cmd[i], i)
+        elif fp[FP.FIXED] == 0.0:
+            cmd[i] = min(fp[FP.CMD_HI], max(fp[FP.CMD_LO], cmd[i]))
+        fs[FS.LAST_CMD + i] = cmd[i]
+    return level
