@@ -24,6 +24,8 @@ longest window at threshold thr lasts at least ``required_s`` if and only if thr
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -309,12 +311,14 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_M
     return Conditioned(t_out, raw, filt, bool(res), fs, segs, gaps, float(max_gap_s), tuple(unscored))
 
 
+@functools.lru_cache(maxsize=64)
 def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
     """Equivalent noise bandwidth of the zero-phase filter, integral of |H|^4 over 0..fs/2.
 
     sosfiltfilt applies H twice, so the noise power gain is |H|^4. For an order-n Butterworth
     with fc << fs this is fc (1 - 1/(2n)) (pi/(2n)) / sin(pi/(2n)) (Gradshteyn & Ryzhik 3.241.4:
     integral_0^inf (1+x^m)^-2 dx = (1-1/m) (pi/m)/sin(pi/m) with m = 2n); 0.898 fc for n = 4.
+    A pure function of two floats, cached: a Monte Carlo scores hundreds of flights at one rate.
     """
     if not lowpass_hz:
         return fs_hz / 2.0
