@@ -193,7 +193,7 @@ fly_mission = simulate
 
 def monte_carlo(vehicle: VehicleLike = None, n: int = 100, *, seed: int = 0, config: SimConfig | None = None,
                 dispersions: str | Path | None = None, random_faults: bool = False,
-                workers: int | None = None) -> MonteCarloResult:
+                workers: int | None = None, engine: str = "local", scheduler: str | None = None) -> MonteCarloResult:
     """N dispersed missions (``zgtool simulate --monte-carlo N``).
 
     Parameters
@@ -211,7 +211,13 @@ def monte_carlo(vehicle: VehicleLike = None, n: int = 100, *, seed: int = 0, con
     random_faults : bool
         One random servo fault per run.
     workers : int, optional
-        Processes (default: every core).
+        Processes on this machine, or the local Dask cluster's (default: every core).
+    engine : str
+        ``"local"`` (processes on this machine) or ``"dask"`` (dask.distributed; needs
+        ``pip install 'zgtool[dask]'``). The table is the same on either.
+    scheduler : str, optional
+        With ``engine="dask"``: a running scheduler's address (``tcp://host:8786``); default: a
+        LocalCluster started for the campaign and closed after it.
 
     Returns
     -------
@@ -220,7 +226,7 @@ def monte_carlo(vehicle: VehicleLike = None, n: int = 100, *, seed: int = 0, con
     """
     veh = _vehicle(vehicle)
     return monte_carlo_result(veh, resolve_gains(veh), config or SimConfig(), n, seed, load_dispersions(dispersions),
-                              random_faults=random_faults, workers=workers)
+                              random_faults=random_faults, workers=workers, engine=engine, scheduler=scheduler)
 
 
 def assess(log: FlightLog | str | Path, vehicle: VehicleLike = None, *, threshold_g: float | None = None,

@@ -51,6 +51,11 @@ def simulate_command(
                                                             help="Dispersion TOML for --monte-carlo.")] = None,
         random_faults: Annotated[bool, typer.Option("--random-faults",
                                                     help="With --monte-carlo: one random fault per run.")] = False,
+        engine: Annotated[str, typer.Option("--engine", help="Where --monte-carlo runs: local (this machine's "
+                                            "cores) or dask (pip install 'zgtool[dask]').")] = "local",
+        scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="With --engine dask: the address "
+                                                         "of a running Dask scheduler (default: a local cluster "
+                                                         "started for the run).")] = None,
         replay: Annotated[Optional[Path], typer.Option("--replay", dir_okay=False,
                                                        help="Replay a recorded flight (CSV or ULog).")] = None,
         budget: Annotated[bool, typer.Option("--budget", help="Noise budget: fly once more with each contributor "
@@ -85,7 +90,7 @@ def simulate_command(
         return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
-                            overwrite)
+                            overwrite, engine=engine, scheduler=scheduler)
     _single(veh, gain_set, config, seed, out, json, overwrite)
 
 
@@ -200,14 +205,14 @@ def _outcome_rows(o) -> list[tuple[str, str]]:
 
 
 def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long,
-                 overwrite) -> None:
+                 overwrite, **engine) -> None:
     from zgtool.io.atomic import atomic_dir
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
     disp = load_dispersions(dispersions)
     with _RunProgress(n, "monte carlo") as bar:
         df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults, progress=bar.update,
-                             confirm_long=confirm_long)
+                             confirm_long=confirm_long, **engine)
     summary = summarize(df, veh.mission.required_duration_s)
     with atomic_dir(out, replace=overwrite) as tmp:
         write_monte_carlo(df, summary, veh, tmp)

@@ -36,9 +36,10 @@ class MonteCarloResult:
 
 
 def monte_carlo_result(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Dispersions, *,
-                       random_faults: bool = False, workers: int | None = None, progress=None) -> MonteCarloResult:
+                       random_faults: bool = False, workers: int | None = None, progress=None,
+                       engine: str = "local", scheduler: str | None = None) -> MonteCarloResult:
     runs = run_monte_carlo(vehicle, gains, base, n, seed, disp, random_faults=random_faults, workers=workers,
-                           progress=progress)
+                           progress=progress, engine=engine, scheduler=scheduler)
     m = vehicle.mission
     return MonteCarloResult(runs, summarize(runs, m.required_duration_s), seed, m.microgravity_threshold_g,
                             m.required_duration_s)

@@ -1,24 +1,28 @@
-"""Monte Carlo of the mission: parameter and noise dispersions, one seeded stream per run,
-all cores (processes)."""
+"""Monte Carlo of the mission: parameter and noise dispersions, one seeded stream per run, in
+chunks of runs on an engine (zgtool/sim/engines.py: this machine's processes, or Dask)."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-import os
-import threading
-import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from zgtool.errors import ParameterError, ZgtoolError, require_in_range
 from zgtool.sim.actuators import FAULT_KINDS, FaultSpec
+from zgtool.sim.engines import chunk_indices, open_engine
 from zgtool.sim.simulator import SEED_MAX, SimConfig
+
+if TYPE_CHECKING:
+    from zgtool.control.gains import GainSet
+    from zgtool.vehicle import Vehicle
 
 _DISPERSION_KEYS = ("mass_rel_sigma", "drag_coefficient_rel_sigma", "servo_time_constant_rel_sigma",
                     "gust_sigma_mps", "gust_correlation_s", "mean_wind_max_mps")
@@ -109,15 +113,33 @@ def _at(score, threshold_g: float) -> float:
     return float(score.curve_longest_s[i])
 
 
-def _one_run(args) -> dict:
+class RunJob(NamedTuple):
+    """One dispersed mission, fully drawn: the flight computer's vehicle file (``build``), the
+    plant (``truth``), the gains, the configuration, the noise seed and the run's index."""
+
+    build: Vehicle
+    truth: Vehicle
+    gains: GainSet
+    config: SimConfig
+    seed: int
+    index: int
+
+
+def fly_jobs(jobs: Sequence[RunJob]) -> list[dict]:
+    """The rows of a batch of drawn runs, one per job, in the jobs' order. Each row depends on
+    its job alone (a batch may hold any runs, in any grouping)."""
+    return [_one_run(job) for job in jobs]
+
+
+def _one_run(job: RunJob) -> dict:
     from zgtool.sim.run import fly
 
-    nominal, vehicle, gains, cfg, seed, index = args
-    result = fly(nominal, gains, cfg, seed=seed, truth=vehicle)
+    result = fly(job.build, job.gains, job.config, seed=job.seed, truth=job.truth)
+    vehicle, cfg = job.truth, job.config
     geo = result.geofence(vehicle)
     faults = result.outcome.faults
     return {
-        "run": index, "seed": seed, "mass_kg": vehicle.airframe.mass_kg,
+        "run": job.index, "seed": job.seed, "mass_kg": vehicle.airframe.mass_kg,
         "drag_coefficient": vehicle.airframe.drag_coefficient,
         "servo_time_constant_s": vehicle.servo.time_constant_s,
         "wind_mps": math.hypot(*cfg.wind_ned_mps[:2]),
@@ -140,8 +162,6 @@ WALL_S_PER_SIM_S = 0.05
 CONFIRM_ABOVE_S = 3600.0
 #: Most runs one Monte Carlo may ask for, confirmed or not.
 RUNS_MAX = 1_000_000
-#: How often (s) a worker checks that the process that started it is still alive.
-PARENT_CHECK_S = 0.5
 
 
 def estimate_wall_s(n: int, base: SimConfig, workers: int) -> float:
@@ -164,62 +184,51 @@ def check_runs(n: int, seed: int, base: SimConfig, workers: int, confirm_long: b
                              confirm="confirm_long")
 
 
-def _job(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, index: int, random_faults: bool):
+def _job(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, index: int, random_faults: bool) -> RunJob:
     """Run ``index``'s arguments; its stream is the index-th child of SeedSequence(seed)."""
     child = np.random.SeedSequence(seed, spawn_key=(index,))
     build, truth, cfg = draw_run(vehicle, disp, base, np.random.default_rng(child.spawn(1)[0]), random_faults)
-    return build, truth, gains, cfg, int(child.generate_state(1)[0]), index
+    return RunJob(build, truth, gains, cfg, int(child.generate_state(1)[0]), index)
+
+
+def run_chunk(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, indices: Sequence[int],
+              random_faults: bool) -> list[dict]:
+    """The rows of runs ``indices`` of the Monte Carlo ``seed``: the unit of work an engine ships.
+    Run i draws everything from the i-th child of SeedSequence(seed), so a row does not depend
+    on which chunk, worker or engine ran it."""
+    return fly_jobs([_job(vehicle, gains, base, disp, seed, i, random_faults) for i in indices])
 
 
 def run_monte_carlo(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Dispersions,
                     random_faults: bool = False, workers: int | None = None, progress=None,
-                    confirm_long: bool = False) -> pd.DataFrame:
-    """N dispersed missions; run i uses the i-th child of SeedSequence(seed) for everything, so
-    the table does not depend on ``workers`` (default: all cores). ``progress(done, n)`` is
-    called after every run. Worker processes exit when this process dies."""
-    workers = workers or os.cpu_count() or 1
-    check_runs(n, seed, base, workers, confirm_long)
-    jobs = (_job(vehicle, gains, base, disp, seed, i, random_faults) for i in range(n))
-    rows = []
-    for row in (_serial(jobs) if min(workers, n) == 1 else _parallel(jobs, min(workers, n))):
-        rows.append(row)
-        if progress:
-            progress(len(rows), n)
+                    confirm_long: bool = False, engine: str = "local", scheduler: str | None = None,
+                    chunk_runs: int | None = None) -> pd.DataFrame:
+    """N dispersed missions on ``engine`` ("local": ``workers`` processes, default every core;
+    "dask": the Dask cluster at ``scheduler``, else a LocalCluster of ``workers`` processes
+    started and closed here). Run i uses the i-th child of SeedSequence(seed) for everything, so
+    the table depends neither on the engine, the workers nor the ``chunk_runs`` per chunk
+    (default: zgtool.sim.engines.chunk_indices). ``progress(done, n)`` is called after every
+    chunk. Local worker processes exit when this process dies."""
+    if chunk_runs is not None:
+        require_in_range("chunk_runs", chunk_runs, 1, RUNS_MAX, "runs")
+    eng = open_engine(engine, workers, scheduler)
+    counted = eng.workers is not None   # a running cluster's size is known once connected
+    check_runs(n, seed, base, eng.workers or 1, confirm_long or not counted)
+    task = functools.partial(_chunk_task, vehicle, gains, base, disp, seed, random_faults)
+    rows: list[dict] = []
+    with eng:
+        if not counted:
+            check_runs(n, seed, base, eng.workers, confirm_long)
+        for chunk_rows in eng.map(task, chunk_indices(n, eng.workers, chunk_runs)):
+            rows.extend(chunk_rows)
+            if progress:
+                progress(len(rows), n)
     return pd.DataFrame(sorted(rows, key=lambda r: r["run"]))
 
 
-def _serial(jobs):
-    for job in jobs:
-        yield _one_run(job)
-
-
-def _parallel(jobs, workers: int):
-    """Results as runs finish, at most two runs queued per worker (per-run progress, bounded
-    memory); on any exit the pool is shut down and queued runs cancelled."""
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent, initargs=(os.getpid(),))
-    pending = set()
-    try:
-        for job in jobs:
-            pending.add(pool.submit(_one_run, job))
-            if len(pending) >= 2 * workers:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                yield from (f.result() for f in finished)
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            yield from (f.result() for f in finished)
-    finally:
-        pool.shutdown(wait=not pending, cancel_futures=True)
-
-
-def _exit_with_parent(parent_pid: int) -> None:
-    """Worker initializer: a daemon thread ends the worker once its parent is gone (re-parented
-    to another process), so a killed Monte Carlo leaves no idle workers behind."""
-    def watch():
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_CHECK_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="zgtool-parent-watch", daemon=True).start()
+def _chunk_task(vehicle, gains, base, disp, seed, random_faults, indices):
+    """run_chunk with the campaign's fixed arguments first (a picklable partial of it)."""
+    return run_chunk(vehicle, gains, base, disp, seed, indices, random_faults)
 
 
 def summarize(df: pd.DataFrame, required_s: float) -> dict:
