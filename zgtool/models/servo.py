@@ -47,7 +47,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import optimize, signal
 
 try:  # numba is optional: without it the same model runs as numpy prefix scans (~10x slower)
     from numba import njit
@@ -229,6 +228,8 @@ def empirical_frequency_response(t_s, u, y, gap_s, nperseg=None):
     segment between gaps: no data are invented across a gap. Segments shorter than one window are left out. Returns
     ``(freq_hz, H, coherence, n_windows)`` or ``None`` when no segment is long enough.
     """
+    from scipy import signal  # lazy: the simulator imports this module and needs no scipy
+
     dt = float(np.median(np.diff(t_s)))
     if nperseg is None:
         longest = max(b - a for a, b in uniform_segments(t_s, gap_s))
@@ -282,6 +283,8 @@ def fit_frequency_response(spec, delay_bounds=(0.0, 0.0)) -> FrequencyEstimate |
     Data*, 4th ed., section 9.2); the delay is fixed at 0 when its bounds are equal. ``None``
     when fewer than 3 bins are coherent.
     """
+    from scipy import optimize  # lazy, as above
+
     f, h, coh, _ = spec
     band = (f > 0) & (coh > 0.6) & np.isfinite(h)
     if band.sum() < 3:
