@@ -151,13 +151,15 @@ def _one_run(job: RunJob) -> dict:
         "fault": ";".join(f"{f.rotor}:{f.kind}@{f.injected_s}" for f in faults if not f.false_alarm),
         "detected_s": next((f.detected_s for f in faults if not f.false_alarm), None),
         "false_alarms": sum(1 for f in faults if f.false_alarm),
+        "flown_s": result.log.duration_s,
     }
 
 
-#: Wall time per simulated second of one mission on one core at the default 0.004 s step
-#: (measured: the 29 s reference mission flies in 1.35 s on the 2-core development machine,
-#: 0.047 s/s), used for the up-front estimate; the progress display measures the real rate.
-WALL_S_PER_SIM_S = 0.05
+#: Wall time per simulated second of one mission on one core at the default 0.004 s step, with
+#: its scoring (measured on the compiled loop: the 28 s reference mission flies and is scored in
+#: about 0.05 s on the 2-core development machine, 0.002 s/s; this leaves 2.5x for a busy
+#: machine), used for the up-front estimate; the progress display measures the real rate.
+WALL_S_PER_SIM_S = 0.005
 #: A Monte Carlo estimated to run longer than this (s) needs confirmation.
 CONFIRM_ABOVE_S = 3600.0
 #: Most runs one Monte Carlo may ask for, confirmed or not.
