@@ -1,7 +1,7 @@
 """Check of the linear design against the nonlinear plant: a small roll step at hover.
 
-The harness integrates `zgtool.dynamics.plant.derivative` (RK4, `zgtool.dynamics.integrators`)
-at the controller period with the simulator's own `AttitudeController`, the mixer, the
+The harness integrates the plant with the simulator's compiled RK4 step
+(`zgtool.dynamics.plant.rk4_steps`) at the controller period with the simulator's own `AttitudeController`, the mixer, the
 static thrust inversion and the servo lag compensator, and one sample of computation delay,
 as in the linear model. Left out on purpose: the servo backlash and the whole-microsecond
 rounding (both are not part of the linearization; at a 0.02 rad step they are as large as the
@@ -15,8 +15,7 @@ import control
 import numpy as np
 
 from zgtool.constants import G0
-from zgtool.dynamics.integrators import rk4_step
-from zgtool.dynamics.plant import air_density, derivative
+from zgtool.dynamics.plant import air_density, rk4_steps
 from zgtool.dynamics.quaternion import normalize, to_euler
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.dynamics.model import build_model
@@ -56,7 +55,8 @@ def simulate_roll_step(vehicle, gains, step_rad: float = 0.02, duration_s: float
     ratio = air_density(alt) / model.plant.stand_density
     per_rotor = vehicle.airframe.mass_kg * G0 / 4.0
     hover = _servo_positions(inverter, model, vehicle, ratio, (0.0, 0.0, 0.0), per_rotor)
-    x = [0.0, 0.0, -alt, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *hover, 0.0]
+    x = np.array([0.0, 0.0, -alt, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *hover, 0.0])
+    pv, tt, qt = model.plant.packed
     targets = list(hover)
     inv_tau = 1.0 / vehicle.servo.time_constant_s
     n = int(round(duration_s / dt))
@@ -69,11 +69,11 @@ def simulate_roll_step(vehicle, gains, step_rad: float = 0.02, duration_s: float
         if k >= 0:
             t_out[k], roll_out[k] = k * dt, rpy[0]
         sp = (step_rad if k >= 0 else 0.0, 0.0, 0.0)
-        torque = attitude.step(sp, rpy, x[10:13])
+        torque = attitude.step(sp, rpy, x[10:13].tolist())
         u = (*targets, inv_tau, inv_tau, inv_tau, inv_tau, 1.0, 1.0, 1.0, 1.0,
              vehicle.airframe.drag_coefficient, 0.0, 0.0, 0.0)
-        x = rk4_step(derivative, j * dt, x, dt, u, model.plant)
-        x[6:10] = normalize(*x[6:10])
+        rk4_steps(x, np.array(u), pv, tt, qt, dt, 1)    # the simulator's compiled RK4 step
+        x[6:10] = normalize(*x[6:10].tolist())
         # the command computed from this sample acts from the next one on (computation delay)
         targets = comp.step(_servo_positions(inverter, model, vehicle, ratio, torque, per_rotor))
     return t_out, roll_out
