@@ -84,10 +84,6 @@ class MixLevel(IntEnum):
     ROLL_PITCH = 3  #: roll and pitch scaled together; then collective and yaw as above
 
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
-
-
 def mix(roll: float, pitch: float, yaw: float, thrust: float, u_min: float, u_max: float):
     """Per-rotor commands (u1, u2, u3, u4, level) from (R, P, Y, T), all inside [u_min, u_max].
 
@@ -97,6 +93,12 @@ def mix(roll: float, pitch: float, yaw: float, thrust: float, u_min: float, u_ma
         raise ZgtoolError(f"mixer: needs u_min < u_max, got u_min={u_min}, u_max={u_max}")
     if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw) and math.isfinite(thrust)):
         raise ZgtoolError(f"mixer: non-finite command (R, P, Y, T) = ({roll}, {pitch}, {yaw}, {thrust})")
+    return mix_unchecked(roll, pitch, yaw, thrust, u_min, u_max)
+
+
+def mix_unchecked(roll: float, pitch: float, yaw: float, thrust: float, u_min: float, u_max: float):
+    """:func:`mix` without its checks (finite commands, u_min < u_max): the closed form alone, in
+    plain float arithmetic, so the compiled closed loop (zgtool.sim.kernel) runs this source as is."""
     a1 = pitch - roll
     a3 = roll + pitch
     lo, hi = u_min, u_max
@@ -128,8 +130,9 @@ def mix(roll: float, pitch: float, yaw: float, thrust: float, u_min: float, u_ma
     else:
         w = 0.0
     # The clamp only trims round-off (an ulp or two past a limit the closed form touches).
-    return (_clamp(a1 + t + w, lo, hi), _clamp(-a1 + t + w, lo, hi), _clamp(a3 + t - w, lo, hi),
-            _clamp(-a3 + t - w, lo, hi), level)
+    v1, v2, v3, v4 = a1 + t + w, -a1 + t + w, a3 + t - w, -a3 + t - w
+    return (lo if v1 < lo else (hi if v1 > hi else v1), lo if v2 < lo else (hi if v2 > hi else v2),
+            lo if v3 < lo else (hi if v3 > hi else v3), lo if v4 < lo else (hi if v4 > hi else v4), level)
 
 
 def unmix(u1: float, u2: float, u3: float, u4: float) -> tuple[float, float, float, float]:

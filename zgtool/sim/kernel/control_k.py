@@ -13,7 +13,7 @@ import math
 
 from numba import njit
 
-from zgtool.control.mixer import MixLevel
+from zgtool.control import mixer
 from zgtool.control import pid
 from zgtool.flight import controller
 from zgtool.flight.controller import ALT_KD_PER_S, ALT_KI_PER_S3, ALT_KP_PER_S2, MAX_CLIMB_ACC_MPS2, SpecificForceLoop
@@ -27,7 +27,6 @@ _MAX_LEAD_US = ServoCompensator.MAX_LEAD_US
 wrap_pi = njit(cache=True, error_model="numpy")(pid.wrap_pi)
 tilt_for_acceleration = njit(cache=True, error_model="numpy")(controller.tilt_for_acceleration)
 lateral_acceleration = njit(cache=True, error_model="numpy")(controller.lateral_acceleration)
-_LEVEL_NONE, _LEVEL_YAW, _LEVEL_THRUST, _LEVEL_ROLL_PITCH = (int(v) for v in MixLevel)
 
 
 @njit(cache=True, error_model="numpy")
@@ -106,51 +105,19 @@ def zero_g_step(fp, fs, accel_z, drag_feedforward_n):
     return drag_feedforward_n + mass * (fp[FP.ZG_KP] * e + fs[FS.ZG_INT] + fp[FP.ZG_KD] * de)
 
 
-@njit(cache=True, error_model="numpy")
-def _clamp(x, lo, hi):
-    return lo if x < lo else (hi if x > hi else x)
+_mix_unchecked = njit(cache=True, error_model="numpy")(mixer.mix_unchecked)
 
 
 @njit(cache=True, error_model="numpy")
 def mix(roll, pitch, yaw, thrust, u_min, u_max, out):
-    """zgtool.control.mixer.mix into out[0:4]; returns the MixLevel, or -1 for a non-finite
-    command (the Python reference raises; the loop stops with an error)."""
+    """zgtool.control.mixer.mix (its closed form compiled from the Python source) into out[0:4];
+    returns the MixLevel, or -1 for a non-finite command (the Python reference raises; the loop
+    stops with an error)."""
     if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw) and math.isfinite(thrust)):
         return -1
-    a1 = pitch - roll
-    a3 = roll + pitch
-    lo, hi = u_min, u_max
-    u1, u2, u3, u4 = a1 + yaw + thrust, -a1 + yaw + thrust, a3 - yaw + thrust, -a3 - yaw + thrust
-    if lo <= u1 <= hi and lo <= u2 <= hi and lo <= u3 <= hi and lo <= u4 <= hi:
-        out[0], out[1], out[2], out[3] = u1, u2, u3, u4
-        return _LEVEL_NONE
-    level = _LEVEL_YAW
-    m1, m2 = abs(a1), abs(a3)
-    half = 0.5 * (hi - lo)
-    m = m1 if m1 > m2 else m2
-    if m > half:
-        s = half / m
-        a1, a3, m1, m2 = s * a1, s * a3, s * m1, s * m2
-        level = _LEVEL_ROLL_PITCH
-    s_lo, s_hi, d_lo, d_hi = lo + m1, hi - m1, lo + m2, hi - m2
-    w_lo, w_hi = (yaw, 0.0) if yaw < 0.0 else (0.0, yaw)
-    t_min = max(0.5 * (s_lo + d_lo), s_lo - w_hi, d_lo + w_lo)
-    t_max = min(0.5 * (s_hi + d_hi), d_hi + w_hi, s_hi - w_lo)
-    if thrust < t_min or thrust > t_max:
-        t = t_min if thrust < t_min else t_max
-        if level == _LEVEL_YAW:
-            level = _LEVEL_THRUST
-    else:
-        t = thrust
-    if yaw > 0.0:
-        w = min(s_hi - t, t - d_lo, w_hi)
-    elif yaw < 0.0:
-        w = max(s_lo - t, t - d_hi, w_lo)
-    else:
-        w = 0.0
-    out[0], out[1] = _clamp(a1 + t + w, lo, hi), _clamp(-a1 + t + w, lo, hi)
-    out[2], out[3] = _clamp(a3 + t - w, lo, hi), _clamp(-a3 + t - w, lo, hi)
-    return level
+    u1, u2, u3, u4, level = _mix_unchecked(roll, pitch, yaw, thrust, u_min, u_max)
+    out[0], out[1], out[2], out[3] = u1, u2, u3, u4
+    return level.value
 
 
 @njit(cache=True, error_model="numpy")

@@ -84,19 +84,13 @@ def _zero_g_accel_z(fp, m):
 
 
 @njit(cache=True, error_model="numpy")
-def _record_fault(fs, faults, rotor, t):
-    n = int(fs[FS.N_FAULTS])
-    if n < faults.shape[0]:
-        faults[n, 0], faults[n, 1] = rotor, t
-    fs[FS.N_FAULTS] = n + 1
-
-
-@njit(cache=True, error_model="numpy")
-def _record_fence(fs, fence, code, t):
-    n = int(fs[FS.N_FENCE])
-    if n < fence.shape[0]:
-        fence[n, 0], fence[n, 1] = t, code
-    fs[FS.N_FENCE] = n + 1
+def _append(fs, counter, rows, a, b):
+    """Row (a, b) onto an event array whose fill count is fs[counter] (counted past its end, so
+    the loop can stop with an error rather than lose an event)."""
+    n = int(fs[counter])
+    if n < rows.shape[0]:
+        rows[n, 0], rows[n, 1] = a, b
+    fs[counter] = n + 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -108,7 +102,7 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
         detector_step(fp, fs, fs[FS.LAST_CMD:FS.LAST_CMD + 4], m[M_SERVO:M_SERVO + 4], flags)
         for i in range(4):
             if flags[i] != 0.0 and fs[FS.FC_FLAG + i] == 0.0:
-                _record_fault(fs, faults, i + 1, t)
+                _append(fs, FS.N_FAULTS, faults, i + 1, t)
                 abort(fs, ev, t, REASON_SERVO, i + 1.0)
         for i in range(4):
             fs[FS.FC_FLAG + i] = flags[i]
@@ -118,15 +112,15 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
         rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
                                     m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, m, density))
         if rotor != 0:
-            _record_fault(fs, faults, rotor, t)
+            _append(fs, FS.N_FAULTS, faults, rotor, t)
             abort(fs, ev, t, REASON_THRUST, float(rotor))
     critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3])
     mode = int(fs[FS.MODE])
     if not critical:
-        _record_fence(fs, fence, FENCE_CRITICAL, t)
+        _append(fs, FS.N_FENCE, fence, t, FENCE_CRITICAL)
         terminate(fs, ev, t, REASON_CRITICAL)
     elif not nominal and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING):
-        _record_fence(fs, fence, FENCE_NOMINAL, t)
+        _append(fs, FS.N_FENCE, fence, t, FENCE_NOMINAL)
         abort(fs, ev, t, REASON_NOMINAL, -1.0)
 
 
