@@ -64,6 +64,8 @@ def report_command(
     json: JsonOpt = None,
     html: Annotated[Optional[Path], typer.Option("--html", help="Write a self-contained HTML report (figures "
                     "embedded; opens offline and on a phone).", dir_okay=False)] = None,
+    no_figures: Annotated[bool, typer.Option("--no-figures", help="With --html: the page without its figures "
+                          "(tables and verdicts only); the JSON is the same.")] = False,
     vehicle: VehicleOpt = None,
 ) -> None:
     """Score the microgravity of a flight: windows under the threshold, the best level held for the
@@ -87,7 +89,7 @@ def report_command(
     if html is not None:
         from zgtool.report.html import write_html
 
-        write_html(result, html)
+        write_html(result, html, figures=not no_figures)
         console.print(f"HTML report written to {escape(str(html))}")
 
 

@@ -19,6 +19,12 @@ from zgtool.io.atomic import check_dir_target
 #: What each kind of run puts in --out.
 RUN_FILES = ("flight.csv", "flight.ulg", "summary.json", "mission.png", "report.html")
 MONTE_CARLO_FILES = ("monte_carlo.csv", "monte_carlo.json", "monte_carlo.png")
+#: What --no-figures leaves out.
+FIGURE_FILES = ("mission.png", "report.html", "monte_carlo.png")
+
+
+def _written(names: tuple[str, ...], figures: bool) -> tuple[str, ...]:
+    return names if figures else tuple(n for n in names if n not in FIGURE_FILES)
 
 
 def register(app) -> None:
@@ -59,6 +65,8 @@ def simulate_command(
                                                         "hour (refused without it, with the estimate).")] = False,
         overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace a non-empty --out folder "
                                                 "(atomically: it holds the old run or the new one).")] = False,
+        no_figures: Annotated[bool, typer.Option("--no-figures", help="Write no figures (mission.png, "
+                                                 "report.html, monte_carlo.png); the CSV and JSON are the same.")] = False,
 ) -> None:
     """Fly the microgravity mission in the 6-DOF simulator and write the run folder: flight CSV
     (SPEC 4.1) and ULog, summary JSON (microgravity score, faults, geofence, exit status), and the
@@ -69,7 +77,8 @@ def simulate_command(
 
     veh = load_vehicle_opt(vehicle)
     out = out or _default_out()
-    names = ("replay.json", "replay.png") if replay else MONTE_CARLO_FILES if monte_carlo else RUN_FILES
+    names = ("replay.json", "replay.png") if replay else _written(MONTE_CARLO_FILES if monte_carlo else RUN_FILES,
+                                                                  not no_figures)
     check_outputs([vehicle, *vehicle_inputs(veh), gains, dispersions, replay], [("--json", json)],
                   [RunFolder("--out", out, names)])
     check_dir_target(out, replace=overwrite)
@@ -85,8 +94,8 @@ def simulate_command(
         return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
-                            overwrite)
-    _single(veh, gain_set, config, seed, out, json, overwrite)
+                            overwrite, not no_figures)
+    _single(veh, gain_set, config, seed, out, json, overwrite, not no_figures)
 
 
 def _progress(label: str) -> Progress:
@@ -127,21 +136,21 @@ class _RunProgress:
               f"~{left:.0f} s left", flush=True)
 
 
-def _single(veh, gain_set, config, seed, out, json, overwrite) -> None:
+def _single(veh, gain_set, config, seed, out, json, overwrite, figures=True) -> None:
     from zgtool.io.atomic import atomic_dir
     from zgtool.sim.run import fly, write_run
 
     with _RunProgress(config.max_time_s, "simulating (s)", plain=False) as bar:
         result = fly(veh, gain_set, config, seed, progress=lambda t: bar.update(t, config.max_time_s))
     with atomic_dir(out, replace=overwrite) as tmp:
-        write_run(result, veh, tmp)
+        write_run(result, veh, tmp, figures=figures)
     write_json_opt(json, result.to_dict(veh))
     console.print(_mission_table(result, veh))
     console.print(f"  outcome: {result.mission_outcome.describe()}", highlight=False)
     for req in result.score.requirements:
         console.print(f"  {escape(str(req.get('verdict', req)))}")
     console.print(f"  {_requirement_line(result, veh)}", highlight=False)
-    console.print(f"wrote {escape(str(out))}/ ({', '.join(RUN_FILES)})")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(_written(RUN_FILES, figures))})")
 
 
 def _requirement_line(result, veh) -> str:
@@ -200,7 +209,7 @@ def _outcome_rows(o) -> list[tuple[str, str]]:
 
 
 def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long,
-                 overwrite) -> None:
+                 overwrite, figures=True) -> None:
     from zgtool.io.atomic import atomic_dir
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
@@ -210,7 +219,7 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
                              confirm_long=confirm_long)
     summary = summarize(df, veh.mission.required_duration_s)
     with atomic_dir(out, replace=overwrite) as tmp:
-        write_monte_carlo(df, summary, veh, tmp)
+        write_monte_carlo(df, summary, veh, tmp, figures=figures)
     write_json_opt(json, summary)
     table = Table(title=f"Monte Carlo: {n} missions, seed {seed}")
     table.add_column("figure")
@@ -227,7 +236,7 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         table.add_row("faults detected", f"{summary['faults_detected']} / {summary['faulted_runs']}")
     table.add_row("false alarms", str(summary["false_alarms"]))
     console.print(table)
-    console.print(f"wrote {escape(str(out))}/ ({', '.join(MONTE_CARLO_FILES)})")
+    console.print(f"wrote {escape(str(out))}/ ({', '.join(_written(MONTE_CARLO_FILES, figures))})")
 
 
 def _budget(veh, gain_set, config, seed, json) -> None:

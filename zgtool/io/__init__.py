@@ -5,18 +5,22 @@ from pathlib import Path
 from zgtool.errors import ZgtoolError
 
 
-def read_log(path, required=()):
-    """Read any flight log zgtool knows, by extension: ``.csv`` (SPEC 4.1) or ``.ulg`` (SPEC 4.2)."""
+def read_log(path, required=(), columns=None):
+    """Read any flight log zgtool knows, by extension: ``.csv`` (SPEC 4.1) or ``.ulg`` (SPEC 4.2).
+
+    ``columns`` (optional): the channels the caller uses (with ``t_s``, ``mode`` and ``required``);
+    a CSV then parses only those columns, a ULog only the topics that carry them.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".csv":
         from zgtool.io.csvlog import read_csv_log   # pandas loads only when a CSV is read
 
-        return read_csv_log(path, required)
+        return read_csv_log(path, required, columns=columns)
     if suffix == ".ulg":
         from zgtool.io.ulog import read_ulog
 
-        log = read_ulog(path)
+        log = read_ulog(path, None if columns is None else (*columns, *required))
         if required:
             log.require("reading", required)
         return log

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Iterable
 
 import numpy as np
+import pandas as pd
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import atomic_path
@@ -39,17 +40,19 @@ def read_csv_log(path: str | Path, required: Iterable[str] = (), *,
     if bad.size:
         raise ZgtoolError(f"{path}: field 't_s', row {bad[0] + 2}: time is not strictly increasing")
     mode = _modes(table, data[index["mode"]]) if "mode" in index else None
-    return FlightLog(t, channels, mode, source=str(path), meta={"format": "csv"})
+    return FlightLog(t, channels, mode, source=str(path), meta={"format": "csv"}, copy=False)
 
 
-def _modes(table, raw: np.ndarray) -> np.ndarray:
-    mode = np.array([m.strip() if isinstance(m, str) else "" for m in raw], dtype=object)
-    unknown = np.flatnonzero(~np.isin(mode, MODES))
+def _modes(table, raw: pd.Categorical) -> np.ndarray:
+    """Phase names per row, checked once per distinct spelling (not per row)."""
+    names = np.array([str(c).strip() for c in raw.categories] + [""], dtype=object)
+    codes = np.where(raw.codes < 0, names.size - 1, raw.codes)      # -1: a missing cell
+    unknown = np.flatnonzero(~np.isin(names, MODES)[codes])
     if unknown.size:
-        text = shown(mode[unknown[0]], table.numeric_shape)
+        text = shown(names[codes[unknown[0]]], table.numeric_shape)
         raise ZgtoolError(f"{table.path}: field 'mode', row {unknown[0] + 1}: unknown mode"
                           f"{' ' + text if text else ''} (known: {', '.join(MODES)})")
-    return mode
+    return names[codes]
 
 
 def write_csv_log(log: FlightLog, path: str | Path) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from types import MappingProxyType
 from typing import Iterable, Mapping
 
@@ -100,7 +100,9 @@ class FlightLog:
     """A flight: ``t_s`` (strictly increasing, s) and float channels of the same length.
 
     ``mode`` is an optional array of phase names (SPEC section 4.1). ``meta`` carries what the
-    reader learnt (source format, topics used, ...). Arrays are read-only.
+    reader learnt (source format, topics used, ...). Arrays are read-only: copies of the ones
+    given, unless ``copy=False`` (readers handing over arrays nobody else holds: the arrays
+    themselves are then made read-only, and a 1 h, 1 kHz log is not copied twice).
     """
 
     t_s: np.ndarray
@@ -108,9 +110,11 @@ class FlightLog:
     mode: np.ndarray | None = None
     source: str = "<memory>"
     meta: Mapping[str, object] = field(default_factory=dict)
+    copy: InitVar[bool] = True
 
-    def __post_init__(self):
-        t = np.array(self.t_s, dtype=float)
+    def __post_init__(self, copy: bool):
+        own = True if copy else None        # numpy: None copies only to convert
+        t = np.array(self.t_s, dtype=float, copy=own)
         if t.ndim != 1 or t.size == 0:
             raise ZgtoolError(f"{self.source}: field 't_s': needs a non-empty 1-D time base")
         bad = np.flatnonzero(~(np.diff(t) > 0))
@@ -119,7 +123,7 @@ class FlightLog:
         t.flags.writeable = False
         chans = {}
         for name, values in self.channels.items():
-            arr = np.array(values, dtype=float)
+            arr = np.array(values, dtype=float, copy=own)
             if arr.shape != t.shape:
                 raise ZgtoolError(f"{self.source}: field '{name}': {arr.size} samples for {t.size} times")
             arr.flags.writeable = False
@@ -187,7 +191,7 @@ class FlightLog:
     def slice_time(self, t0: float, t1: float) -> "FlightLog":
         keep = (self.t_s >= t0) & (self.t_s <= t1)
         return FlightLog(self.t_s[keep], {k: v[keep] for k, v in self.channels.items()},
-                         None if self.mode is None else self.mode[keep], self.source, self.meta)
+                         None if self.mode is None else self.mode[keep], self.source, self.meta, copy=False)
 
     def to_pandas(self) -> pd.DataFrame:
         """Columns in SPEC section 4.1 order (t_s first, standard channels, extras, mode)."""

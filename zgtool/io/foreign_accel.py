@@ -65,4 +65,4 @@ def read_foreign_accel(path: str | Path, time_col: str | None = None,
     meta = {"format": "foreign-accel", "separator": fmt.separator, "decimal": fmt.decimal,
             "header": fmt.has_header, "time_col": table.names[t_index],
             "acc_cols": [table.names[i] for i in a_index], "acc_unit": acc_unit}
-    return FlightLog(t, channels, None, source=str(path), meta=meta)
+    return FlightLog(t, channels, None, source=str(path), meta=meta, copy=False)

@@ -14,9 +14,11 @@ value, refused where the caller requires the column; an infinite value (``inf``,
 refused everywhere; anything else must be a decimal number. Refusals are one line naming the
 file, the column and the 1-based data row (blank lines are not rows).
 
-Speed: the needed columns are parsed straight to float64 by pandas' C engine (``usecols``), so
-memory is about 8 bytes per needed cell; only when that parse fails is the file re-read as text,
-in chunks, to name the first bad cell.
+Speed: only the needed columns are parsed (``usecols``), straight to float64 (explicit dtypes)
+by pandas' C engine, text columns to categories, so memory is about 8 bytes per needed cell; a
+large file is parsed on every core (``table_chunks``); rows wider than the header are counted
+on the raw bytes in another thread meanwhile (``table_fields``). Only when that parse fails is
+the file re-read as text, in chunks, to name the first bad cell.
 
 Messages never print file content, with one narrow exception that keeps them useful: a header
 name or a bad cell is quoted when it is short text made of the characters column names use
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -38,7 +41,8 @@ import numpy as np
 import pandas as pd
 
 from zgtool.errors import ZgtoolError, input_error
-from zgtool.io.table_fields import WHITESPACE, separators_match, wide_row
+from zgtool.io import table_chunks as chunks
+from zgtool.io.table_fields import WHITESPACE, scan_rows
 
 SEPARATORS = (",", ";", "\t", WHITESPACE)
 _SNIFF_LINES = 20
@@ -191,7 +195,8 @@ class TableFile:
 
     def read(self, columns: Iterable[int], *, allow_missing: Iterable[int] = (),
              text: Iterable[int] = (), row_offset: int = 0) -> "TableData":
-        """Parse columns (0-based indices) to float64 arrays (``text`` ones to str arrays).
+        """Parse columns (0-based indices) to float64 arrays (``text`` ones to a
+        ``pandas.Categorical`` of the cells as written; the slow path strips their blanks).
 
         ``allow_missing`` columns may hold missing values (NaN); in the others a missing value
         is refused. ``row_offset`` is added to the 1-based data row in messages (1 makes them
@@ -281,24 +286,33 @@ class _Job:
     allow_missing: frozenset
     text: frozenset
     row_offset: int
+    scan: Future | None = None       # the field count running beside the parser (table_fields)
 
     @property
     def path(self) -> Path:
         return self.table.path
 
-    def options(self) -> dict:
+    def options(self, fast: bool) -> dict:
         fmt = self.table.format
         # names= fixes the width at the header's; a row with more fields is refused by wide_row
         # (the parser only sees some of them, and none when only some columns are read).
         usecols = self.cols if len(self.cols) < len(self.table.names) else None
+        # The fast path leaves leading blanks to the number parser (which skips them; the
+        # option costs a quarter of the parse); a cell it then cannot read sends the file to the
+        # slow path, which strips every cell.
         return dict(sep=fmt.separator, decimal=fmt.decimal, header=0 if fmt.has_header else None,
                     names=list(range(len(self.table.names))), usecols=usecols, index_col=False,
-                    skipinitialspace=True, encoding="utf-8-sig", skip_blank_lines=True)
+                    skipinitialspace=not fast or fmt.separator == WHITESPACE, encoding="utf-8-sig",
+                    skip_blank_lines=True)
 
     def run(self) -> TableData:
-        values = self.fast()
-        if values is None:
-            values = self.slow()
+        fmt = self.table.format
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            # Fields are counted on the raw bytes while the parser reads the columns.
+            self.scan = pool.submit(scan_rows, self.path, fmt, len(self.table.names))
+            values = self.fast()
+            if values is None:
+                values = self.slow()
         n_rows = len(next(iter(values.values()))) if values else 0
         if n_rows == 0:
             raise ZgtoolError(f"{self.path}: no data rows")
@@ -307,27 +321,46 @@ class _Job:
                 self.check_values(index, values[index], 0)
         return TableData(self.table, values, n_rows)
 
-    def fast(self) -> dict[int, np.ndarray] | None:
-        opts = self.options()
-        # Numeric columns are left to the parser's inference: faster than forcing float64 (pandas
-        # 3.1: 1.6 s against 2.5 s on a 110 MB log); a column it cannot read as numbers (text,
-        # True/False) comes back as another dtype and sends the file to the slow path.
-        dtype = {c: str for c in self.text}
-        na = {c: ([] if c in self.text else _NA_TOKENS) for c in self.cols}
+    def fast(self) -> dict[int, np.ndarray | pd.Categorical] | None:
+        """Numbers parsed straight to float64 by pandas' C engine, text columns as categories
+        (on every core for a large file, ``table_chunks``); None when a cell is not a plain
+        number (the slow path names it)."""
+        opts = self.options(fast=True)
+        opts.update(dtype={c: ("category" if c in self.text else np.float64) for c in self.cols},
+                    keep_default_na=False, na_values={c: ([] if c in self.text else _NA_TOKENS) for c in self.cols})
+        values = self.fast_parallel(opts)
+        if values is not None:
+            return values
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", pd.errors.ParserWarning)
-                frame = pd.read_csv(self.path, dtype=dtype, keep_default_na=False, na_values=na, **opts)
+                frame = pd.read_csv(self.path, **opts)
         except (pd.errors.ParserError, pd.errors.ParserWarning) as exc:
             raise self.parser_refusal(exc) from None
         except UnicodeDecodeError:
             raise ZgtoolError(f"{self.path}: not a text file (UTF-8 expected)") from None
         except (ValueError, TypeError, OverflowError, IndexError):
             return None                   # a cell that is not a plain number: the slow path names it
-        if any(frame[c].dtype.kind not in "fiu" for c in self.cols if c not in self.text):
+        # Views of the parsed block (no copy): FlightLog makes them read-only.
+        values = {c: frame[c].array if c in self.text else frame[c].to_numpy(dtype=np.float64) for c in self.cols}
+        self.refuse_wide_rows()
+        return values
+
+    def fast_parallel(self, opts: dict) -> dict[int, np.ndarray | pd.Categorical] | None:
+        """The fast path on every core, kept only when no quoted field can span the cuts; None
+        (the one-thread read decides) for a small file, a quoted one, or any failure."""
+        if self.table.format.separator == WHITESPACE or chunks.workers() < 2:
             return None
-        values = {c: frame[c].to_numpy(dtype=object if c in self.text else np.float64) for c in self.cols}
-        self.refuse_wide_rows(values if opts["usecols"] is None else None)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", pd.errors.ParserWarning)
+                frames = chunks.read_parallel(self.path, opts, chunks.workers())
+        except Exception:       # noqa: BLE001 -- the one-thread read re-reads it and names the problem
+            return None
+        if frames is None or self.scan.result().quoted:
+            return None
+        values = {c: chunks.join_column(frames, c, c in self.text) for c in self.cols}
+        self.refuse_wide_rows()
         return values
 
     def parser_refusal(self, exc: Exception) -> ZgtoolError:
@@ -335,23 +368,20 @@ class _Job:
             self.refuse_wide_rows()
         return _parser_refusal(self.path, exc)
 
-    def refuse_wide_rows(self, every_column: Mapping[int, np.ndarray] | None = None) -> None:
-        """Refuse a row with more fields than the header. With ``every_column`` parsed and no
-        cell missing there is no short row, so equal totals of separators and lines prove that
-        no row is wide either (a cheap count instead of a per-line one)."""
-        fmt, n = self.table.format, len(self.table.names)
-        if every_column is not None and not any(pd.isna(v).any() for v in every_column.values()):
-            if separators_match(self.path, fmt, n):
-                return
-        row = wide_row(self.path, fmt, n)
+    def refuse_wide_rows(self) -> None:
+        """Refuse a row with more fields than the header (counted by ``table_fields.scan_rows``)."""
+        try:
+            row = self.scan.result().wide
+        except UnicodeDecodeError:
+            raise ZgtoolError(f"{self.path}: not a text file (UTF-8 expected)") from None
         if row is not None:
             than = "the header" if self.table.format.has_header else "the first row"
             raise input_error(self.path, f"more fields than {than} ({len(self.table.names)})",
                               row=self.row(row))
 
-    def slow(self) -> dict[int, np.ndarray]:
+    def slow(self) -> dict[int, np.ndarray | pd.Categorical]:
         """Re-read as text, chunk by chunk, to name the first bad cell (or read odd spellings)."""
-        opts = self.options()
+        opts = self.options(fast=False)
         out: dict[int, list] = {c: [] for c in self.cols}
         start = 0
         try:
@@ -364,7 +394,8 @@ class _Job:
         except (pd.errors.ParserError, pd.errors.ParserWarning) as exc:
             raise self.parser_refusal(exc) from None
         self.refuse_wide_rows()
-        return {c: (np.concatenate(v) if v else np.empty(0)) for c, v in out.items()}
+        values = {c: (np.concatenate(v) if v else np.empty(0)) for c, v in out.items()}
+        return {c: pd.Categorical(v) if c in self.text else v for c, v in values.items()}
 
     def parse_chunk(self, c: int, raw: pd.Series, start: int) -> np.ndarray:
         text = raw.fillna("").astype(str).str.strip()

@@ -1,96 +1,80 @@
 """Field counts per line for ``zgtool.io.table``: finds a row with more fields than the header
-without parsing the file again (separators counted on the raw bytes, 16 MiB at a time)."""
+without parsing the file again (the parser, reading only some columns, does not see them).
+
+Rows are the ``csv`` module's: small files (and whitespace-separated ones) are read line by line
+with it; files of ``COMPILED_MIN_BYTES`` or more go through the compiled scanners of
+``zgtool.io.fieldscan`` (the same rules on the raw bytes, 16 MiB at a time: a quick pass that
+clears a plain file, the exact one when it finds a quote or a wide line), which are not worth
+loading numba for a small file.
+"""
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 WHITESPACE = r"\s+"
 _COUNT_BYTES = 1 << 24
+#: From this size on the compiled scanner pays for loading numba (about 0.4 s, against about
+#: 0.1 s per MB for the csv module).
+COMPILED_MIN_BYTES = 1 << 22
+
+
+@dataclass(frozen=True)
+class RowScan:
+    """``wide``: 0-based data row of the first line with too many fields, or None; ``quoted``:
+    the file may hold a quote character, so a quoted field may span lines (the compiled scan
+    knows; the line-by-line count does not look and says True)."""
+
+    wide: int | None
+    quoted: bool
+
+
+def scan_rows(path: Path, fmt, n_fields: int) -> RowScan:
+    """Count every line's fields against ``n_fields`` (the rules of the module docstring)."""
+    if fmt.separator == WHITESPACE or Path(path).stat().st_size < COMPILED_MIN_BYTES:
+        return RowScan(_wide_row_by_lines(path, fmt, n_fields), True)
+    return _scan_compiled(path, ord(fmt.separator), n_fields, fmt.has_header)
 
 
 def wide_row(path: Path, fmt, n_fields: int) -> int | None:
-    """0-based data row of the first line with more fields than ``n_fields``, else None.
-
-    Separators are counted on the raw bytes, 16 MiB at a time, for a single-character separator
-    and no quotes; line by line (``csv`` module, or whitespace splitting) otherwise.
-    """
-    if fmt.separator == WHITESPACE:
-        return _wide_row_by_lines(path, fmt, n_fields)
-    carry, header_done = b"", not fmt.has_header
-    with open(path, "rb") as fh:
-        while True:
-            block = fh.read(_COUNT_BYTES)
-            data = carry + block
-            cut = data.rfind(b"\n") + 1 if block else len(data)
-            body, carry = data[:cut], data[cut:]
-            start = 0
-            if not header_done:
-                start = _header_end(body, final=not block)
-                if start is None:
-                    carry, body, start = body + carry, b"", 0
-                else:
-                    header_done = True
-            if b'"' in body:
-                return _wide_row_by_lines(path, fmt, n_fields)
-            wide = _first_wide_line(np.frombuffer(body, dtype=np.uint8)[start:], ord(fmt.separator), n_fields)
-            if wide is not None:
-                return _wide_row_by_lines(path, fmt, n_fields)   # rare: count the rows exactly
-            if not block:
-                return None
+    """0-based data row of the first line with more than ``n_fields`` fields, else None."""
+    return scan_rows(path, fmt, n_fields).wide
 
 
-def separators_match(path: Path, fmt, n_fields: int) -> bool:
-    """True when the data lines (no blank ones, no quotes) hold exactly n_fields - 1 separators
-    each on average; False when the per-line check must decide."""
-    if fmt.separator == WHITESPACE:
-        return False
-    seps = lines = 0
-    header_done, carry, last = not fmt.has_header, b"", b"\n"
-    with open(path, "rb") as fh:
-        while block := fh.read(_COUNT_BYTES):
-            if not header_done:
-                carry += block
-                end = _header_end(carry, final=False)
-                if end is None:
-                    continue
-                block, header_done = carry[end:], True
-            if b'"' in block:
-                return False
-            buf = np.frombuffer(block, dtype=np.uint8)
-            seps += int(np.count_nonzero(buf == ord(fmt.separator)))
-            lines += int(np.count_nonzero(buf == ord("\n")))
-            last = block[-1:] or last
-    lines += last != b"\n"
-    return header_done and seps == (n_fields - 1) * lines
+def _scan_compiled(path: Path, sep: int, n_fields: int, has_header: bool) -> RowScan:
+    """A quick pass that clears a plain file (no quote, no line too wide), else the exact one."""
+    from zgtool.io.fieldscan import widest_line
+
+    state = np.zeros(3, dtype=np.int64)
+    for block in _blocks(path):
+        widest_line(block, sep, state)
+    if state[1] <= n_fields - 1 and not state[2]:
+        return RowScan(None, False)
+    return _scan_exact(path, sep, n_fields, has_header)
 
 
-def _header_end(body: bytes, final: bool) -> int | None:
-    """Byte offset just after the first non-blank line, or None if it is not complete yet."""
-    pos = 0
-    while True:
-        nl = body.find(b"\n", pos)
-        if nl < 0:
-            return len(body) if final else None
-        if body[pos:nl].strip():
-            return nl + 1
-        pos = nl + 1
+def _scan_exact(path: Path, sep: int, n_fields: int, has_header: bool) -> RowScan:
+    from zgtool.io.fieldscan import first_wide_row, new_state
+
+    state = new_state(has_header)
+    for block in _blocks(path):
+        row = first_wide_row(block, sep, n_fields - 1, state)
+        if row >= 0:
+            return RowScan(int(row), bool(state[5]))
+    _, seps, nonblank, header, row, quoted = state      # the last line, unended (even inside a quote)
+    return RowScan(int(row) if nonblank and not header and seps > n_fields - 1 else None, bool(quoted))
 
 
-def _first_wide_line(buf: np.ndarray, sep: int, n_fields: int) -> int | None:
-    """Index (in ``buf``) of the first line holding more than ``n_fields - 1`` separators."""
-    if buf.size == 0:
-        return None
-    ends = np.flatnonzero(buf == ord("\n"))
-    if ends.size == 0 or ends[-1] != buf.size - 1:
-        ends = np.r_[ends, buf.size]
-    at = np.flatnonzero(buf == sep)
-    per_line = np.diff(np.r_[0, np.searchsorted(at, ends)])
-    wide = np.flatnonzero(per_line > n_fields - 1)
-    return int(wide[0]) if wide.size else None
+def _blocks(path: Path):
+    """The file's bytes, ``_COUNT_BYTES`` at a time, in one reused buffer."""
+    buf = np.empty(_COUNT_BYTES, dtype=np.uint8)
+    with open(path, "rb", buffering=0) as fh:
+        while got := fh.readinto(buf):
+            yield buf[:got]
 
 
 def _wide_row_by_lines(path: Path, fmt, n_fields: int) -> int | None:

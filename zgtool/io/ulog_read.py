@@ -78,10 +78,28 @@ TOPICS = sorted({t for t, _ in ACC_SOURCES + GYRO_SOURCES} | {m[1] for m in MAPS
 _MAX_DROPPED_SHARE = 0.5
 
 
-def read_ulog(path) -> FlightLog:
-    """Read a PX4 ULog into a FlightLog (SPEC 4.1 channel names); refuse it without an accelerometer."""
+def topics_for(columns) -> list[str]:
+    """The topics that carry ``columns`` (SPEC 4.1 names), the accelerometer candidates (the time
+    base) and the mode's; every topic zgtool maps when ``columns`` is None."""
+    if columns is None:
+        return TOPICS
+    wanted = set(columns)
+    known = set(ACC) | set(GYRO) | {n for m in MAPS for n in m[3]}
+    topics = {t for t, _ in ACC_SOURCES} | {"vehicle_status", MODE_TOPIC}
+    topics |= {t for t, _ in GYRO_SOURCES} if wanted & set(GYRO) else set()
+    topics |= {m[1] for m in MAPS if wanted & set(m[3])}
+    topics |= {EXTRA_TOPIC} if wanted - known else set()
+    return sorted(topics)
+
+
+def read_ulog(path, columns=None) -> FlightLog:
+    """Read a PX4 ULog into a FlightLog (SPEC 4.1 channel names); refuse it without an accelerometer.
+
+    ``columns`` (optional): the channels the caller uses; pyulog then parses only the topics that
+    carry them (``topics_for``), and the log holds those (and the mode) alone.
+    """
     path = Path(path)
-    ulog, parser_output = _parse(path)
+    ulog, parser_output = _parse(path, topics=topics_for(columns))
     topics = {d.name: d for d in ulog.data_list
               if d.multi_id == 0 and "timestamp" in d.data and len(d.data["timestamp"])}
     acc_topic, acc_fields = _pick_accel(topics, ulog, path)
@@ -95,14 +113,15 @@ def read_ulog(path) -> FlightLog:
         raise ZgtoolError(f"{path}: field '{ACC[0]}': no finite accelerometer value in {acc_topic} "
                           f"({t_us.size} samples)")
     used, source = {"acc": acc_topic}, dict.fromkeys(ACC, acc_topic)
-    for topic, fields in GYRO_SOURCES:
+    for topic, fields in GYRO_SOURCES if columns is None or set(GYRO) & set(columns) else ():
         if topic in topics and set(fields) <= set(topics[topic].data):
             used["gyro"] = topic
             _add(channels, source, {}, topic, GYRO, _resample(topics[topic], fields, None, "state", t_s, origin),
                  keep_empty)
             break
     skipped = _skip_unset_outputs(topics)
-    dropped = _map_topics(topics, t_s, origin, keep_empty, channels, source, used)
+    dropped = _map_topics(topics, t_s, origin, keep_empty, channels, source, used,
+                          None if columns is None else {*columns, NAV_STATE})
     if skipped and skipped["messages"] == skipped["of"]:
         dropped.update(dict.fromkeys(SERVO_CMD, f"actuator_outputs: all {skipped['of']} messages say noutputs = 0"))
     nav_state = channels.get(NAV_STATE)     # a zgtool file's is derived from its modes, not a channel
@@ -116,7 +135,7 @@ def read_ulog(path) -> FlightLog:
     meta["channel_topics"] = {k: v for k, v in source.items() if k in channels}
     meta["acc_samples_dropped_nonincreasing"] = int((~keep).sum())
     _note_what_changed(meta, channels, skipped, ulog, path)
-    return FlightLog(t_s, channels, mode, source=str(path), meta=meta)
+    return FlightLog(t_s, channels, mode, source=str(path), meta=meta, copy=False)   # arrays made here
 
 
 def _note_what_changed(meta: dict, channels: dict, skipped: dict | None, ulog, path: Path) -> None:
@@ -216,12 +235,14 @@ class _Subset:
         self.data = {k: np.asarray(v)[keep] for k, v in dataset.data.items()}
 
 
-def _map_topics(topics, t_s, origin: int, keep_empty: bool, channels: dict, source: dict, used: dict) -> dict:
-    """Resample every mapped topic (MAPS, then zgtool_extra); return the channels dropped, why."""
+def _map_topics(topics, t_s, origin: int, keep_empty: bool, channels: dict, source: dict, used: dict,
+                wanted: set | None = None) -> dict:
+    """Resample every mapped topic (MAPS, then zgtool_extra) that carries a ``wanted`` channel
+    (None: all); return the channels dropped, why."""
     dropped, time_base_topics = {}, set(used.values())
     for group, topic, fields, names, kind, valid in MAPS:
         # vehicle_acceleration / _angular_velocity become acc_bc / gyro_bc only when not the main source
-        if topic not in topics or topic in time_base_topics:
+        if topic not in topics or topic in time_base_topics or (wanted is not None and not wanted & set(names)):
             continue
         data = topics[topic].data
         absent = sorted(set(fields) - set(data))
@@ -252,7 +273,7 @@ def _add(channels: dict, source: dict, dropped: dict, topic: str, names, values:
             dropped[name] = (why or {}).get(name, f"{topic}: no valid sample within the accelerometer's span")
 
 
-def _parse(path: Path, header_only: bool = False):
+def _parse(path: Path, header_only: bool = False, topics=TOPICS):
     from pyulog import ULog
     from pyulog.core import ULogException
 
@@ -260,10 +281,13 @@ def _parse(path: Path, header_only: bool = False):
         raise ZgtoolError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
     size = content_length(path)
     check_pyulog_terminates(path, size)
+    # pyulog reads a path through its own buffered file; the Python wrapper that hides a trailing
+    # run of zero bytes costs two calls per message (half of the parse), so only such files get it.
+    source = str(path) if size == path.stat().st_size else FilePrefix(path, size)
     out = io.StringIO()
     try:
         with contextlib.redirect_stdout(out):   # pyulog prints its corruption notes
-            ulog = ULog(FilePrefix(path, size), None if header_only else TOPICS, parse_header_only=header_only)
+            ulog = ULog(source, None if header_only else topics, parse_header_only=header_only)
     except ULogException as exc:
         raise ZgtoolError(f"{path}: not a readable ULog file: {exc}") from None
     except MemoryError:

@@ -20,6 +20,10 @@ from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, PAYLOAD_ACC, FlightLog
 
 
+#: The channels a report reads from a log (the payload accelerometer is scored when present).
+REPORT_CHANNELS = ACC + PAYLOAD_ACC
+
+
 @dataclass(frozen=True, eq=False)
 class FlightAssessment:
     source: str
@@ -64,7 +68,7 @@ def load_flight(path: str | Path, time_col: str | None = None, acc_cols: Sequenc
     if any(x is not None for x in (time_col, acc_cols, acc_unit, time_unit)):
         return _load_foreign(path, time_col, acc_cols, acc_unit, time_unit)
     try:
-        log = read_log(path)
+        log = read_log(path, columns=REPORT_CHANNELS)
     except ZgtoolError as exc:
         if path.suffix.lower() == ".ulg" or not path.is_file():
             raise
@@ -72,10 +76,11 @@ def load_flight(path: str | Path, time_col: str | None = None, acc_cols: Sequenc
                           "and --acc-unit)") from None
     log.require("report")
     try:
-        validate_samples(log.t_s, log.stack(ACC))
+        acc = log.stack(ACC)
+        validate_samples(log.t_s, acc)
         who = "named t_s" if log.meta.get("format") == "csv" else "the log's timestamps"
         notes = [resolve_time_unit(log.t_s, "s", who, "t_s")[1],
-                 resolve_acc_unit(log.t_s, log.stack(ACC), "mps2", "the SI channel names", ACC[0])[1]]
+                 resolve_acc_unit(log.t_s, acc, "mps2", "the SI channel names", ACC[0])[1]]
     except ZgtoolError as exc:
         raise ZgtoolError(f"{log.source}: {exc}") from None
     return _with_notes(log, notes)
@@ -107,8 +112,8 @@ def _with_notes(log: FlightLog, notes) -> FlightLog:
     notes = tuple(n for n in notes if n)
     if not notes:
         return log
-    return FlightLog(log.t_s, dict(log.channels), log.mode, log.source,
-                     {**log.meta, "unit_notes": tuple(log.meta.get("unit_notes", ())) + notes})
+    return FlightLog(log.t_s, dict(log.channels), log.mode, log.source,     # read-only already: shared
+                     {**log.meta, "unit_notes": tuple(log.meta.get("unit_notes", ())) + notes}, copy=False)
 
 
 def assess_log(log: FlightLog, vehicle=None, threshold_g: float | None = None,
@@ -125,11 +130,12 @@ def assess_log(log: FlightLog, vehicle=None, threshold_g: float | None = None,
     threshold_g = vehicle.mission.microgravity_threshold_g if threshold_g is None else threshold_g
     required_s = vehicle.mission.required_duration_s if required_s is None else required_s
     channels, density = scored_accelerometer(log, vehicle)
-    validate_samples(log.t_s, log.stack(channels))
+    whole = log.stack(channels)
+    validate_samples(log.t_s, whole)
     # The sensor is judged on the whole log: a slice inside a coast holds no rest to check it by.
-    problem = accelerometer_problem(log.t_s, log.stack(channels), channels)
-    log = _time_slice(log, start_s, end_s)
-    acc = log.stack(channels)
+    problem = accelerometer_problem(log.t_s, whole, channels)
+    sliced = _time_slice(log, start_s, end_s)
+    acc, log = (whole, log) if sliced is log else (sliced.stack(channels), sliced)
     score = score_flight(log.t_s, acc, threshold_g=threshold_g, lowpass_hz=lowpass_hz,
                          required_s=required_s, noise_floor_g=noise_floor_g, mode=log.mode,
                          max_gap_s=max_gap_s, unverifiable=problem)

@@ -12,9 +12,7 @@ from zgtool.version import __version__
 from zgtool.report.assess import FlightAssessment
 from zgtool.report.microgravity import claim_level
 from zgtool.report.transients import peak_label
-from zgtool.figures import figure_png
 from zgtool.io.atomic import write_text
-from zgtool.report import plots
 from zgtool.report.compare import LABELS
 from zgtool.report.result import ReportResult
 
@@ -66,6 +64,8 @@ def _table(rows, header=None) -> str:
 
 
 def _figure(caption: str, fig) -> str:
+    from zgtool.figures import figure_png
+
     data = base64.b64encode(figure_png(fig)).decode("ascii")
     return (f'<figure><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{_e(caption)}</figcaption></figure>")
@@ -140,45 +140,55 @@ def _bands(a: FlightAssessment) -> str:
             f"resolution {b.resolution_hz:.3g} Hz.</p>")
 
 
-def _flight_section(a: FlightAssessment, title: str) -> str:
+def _flight_section(a: FlightAssessment, title: str, figures: bool) -> str:
     parts = [f"<h2>{_e(title)}</h2>", _verdicts(a), "<h3>Figures of merit</h3>", _numbers(a),
              "<h3>Inside the longest window</h3>", _inside(a), "<h3>One-third-octave bands</h3>", _bands(a)]
-    parts += [_figure(cap, fig) for cap, fig in plots.flight_figures(a)]
+    if figures:
+        from zgtool.report import plots       # matplotlib loads only for a page with figures
+
+        parts += [_figure(cap, fig) for cap, fig in plots.flight_figures(a)]
     return "".join(parts)
 
 
-def _comparison_section(result: ReportResult) -> str:
+def _comparison_section(result: ReportResult, figures: bool) -> str:
     cmp = result.comparison
     labels = [Path(f.source).name for f in result.flights]
     vals, rep = cmp.values(), cmp.repeatability()
     header = ["figure of merit", *labels, "median", "range", "IQR"]
     rows = [(LABELS[name], *[_num(v) for v in vals[name]], _num(rep[name]["median"]), _num(rep[name]["range"]),
              _num(rep[name]["iqr"])) for name in vals]
-    return ("<h2>Flights side by side</h2>" + _table(rows, header=header)
-            + _figure("Longest window against threshold, all flights", plots.curve_figure(result.flights, labels))
+    table = "<h2>Flights side by side</h2>" + _table(rows, header=header)
+    if not figures:
+        return table
+    from zgtool.report import plots
+
+    return (table + _figure("Longest window against threshold, all flights", plots.curve_figure(result.flights, labels))
             + _figure("Levels aligned at each longest-window start", plots.aligned_levels_figure(result.flights, labels)))
 
 
-def render_html(result: ReportResult, outcome: str | None = None) -> str:
-    """The page; ``outcome`` (a simulated flight's outcome in words) is stated under the title."""
+def render_html(result: ReportResult, outcome: str | None = None, figures: bool = True) -> str:
+    """The page; ``outcome`` (a simulated flight's outcome in words) is stated under the title;
+    ``figures=False``: the tables and verdicts without the rendered figures (said on the page)."""
     flights = result.flights
     title = ("Microgravity report: " + Path(flights[0].source).name if len(flights) == 1
              else f"Microgravity comparison of {len(flights)} flights")
     body = [f"<h1>{_e(title)}</h1>",
             f'<p class="note">zgtool {__version__}; level = |specific force| / g0; a level under the '
             "sensor noise floor is not claimed.</p>"]
+    if not figures:
+        body.append('<p class="note">Figures not rendered for this page.</p>')
     if outcome:
         body.append(f"<h2>Outcome</h2><p>{_e(outcome)}</p>")
     if len(flights) > 1:
-        body.append(_comparison_section(result))
+        body.append(_comparison_section(result, figures))
     for a in flights:
-        body.append(_flight_section(a, Path(a.source).name if len(flights) > 1 else "Flight: " + a.source))
+        body.append(_flight_section(a, Path(a.source).name if len(flights) > 1 else "Flight: " + a.source, figures))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
             f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>"
             + "".join(body) + "</body></html>\n")
 
 
-def write_html(result: ReportResult, path: str | Path, outcome: str | None = None) -> None:
-    """Render and write the report atomically."""
-    write_text(path, render_html(result, outcome))
+def write_html(result: ReportResult, path: str | Path, outcome: str | None = None, figures: bool = True) -> None:
+    """Render and write the report atomically (``figures``: as in ``render_html``)."""
+    write_text(path, render_html(result, outcome, figures))

@@ -24,6 +24,7 @@ longest window at threshold thr lasts at least ``required_s`` if and only if thr
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,6 +71,7 @@ DEFAULT_MAX_GAP_S = 0.25
 #: Length of a stretch for the quiet-stretch noise estimate, and its percentile over stretches.
 NOISE_STRETCH_S = 1.0
 NOISE_PERCENTILE = 10.0
+_THREADED_FILTER_SAMPLES = 1 << 17        # from this many samples the axes filter in threads
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,9 +265,13 @@ def _filter_segment(t, acc, step, sos):
         t = grid
     if t.size <= 3 * (2 * len(sos) + 1):
         return None
-    # Filtering contiguous rows is faster than along axis 0 of an (N, 3) array (no copies).
-    filtered = signal.sosfiltfilt(sos, np.ascontiguousarray(acc.T), axis=-1).T
-    return t, acc, filtered, resampled
+    # Contiguous rows filter faster than axis 0 of (N, 3); a long log's axes in three threads
+    # (scipy's loop releases the GIL: 0.7 s against 1.25 s for 3.6 M samples, 2 cores; same bits).
+    rows = np.ascontiguousarray(acc.T)
+    if t.size < _THREADED_FILTER_SAMPLES:
+        return t, acc, signal.sosfiltfilt(sos, rows, axis=-1).T, resampled
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        return t, acc, np.array(list(pool.map(lambda row: signal.sosfiltfilt(sos, row), rows))).T, resampled
 
 
 def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_MAX_GAP_S) -> Conditioned:
@@ -402,7 +408,7 @@ def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
         floor, floor_src = noise_floor_from_data(t0, acc0, lowpass_hz)
     else:
         floor, floor_src = float(noise_floor_g), "given"
-    mode = _mode_on(t0, t, mode)
+    phases = _phases_on(t0, t, mode)
     win_idx = None
     if lw is not None:
         j = int(np.argmax(t[ends] - t[starts]))
@@ -422,22 +428,26 @@ def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
         curve_thresholds_g=tuple(float(x) for x in curve_thresholds_g),
         curve_longest_s=duration_curve(t, level, curve_thresholds_g, segs),
         per_axis=_per_axis(t, filt, threshold_g, required_s, segs, k_req), inside=inside, entry=entry, exit=exit_,
-        hypergravity=tr.hypergravity(t, level, win_idx, mode),
-        mode_summary=tr.mode_summary(t, level, mode, threshold_g), requirements=reqs,
+        hypergravity=tr.hypergravity(t, level, win_idx, phases),
+        mode_summary=tr.mode_summary(t, level, phases, threshold_g), requirements=reqs,
         gaps=_gap_report(cond), windows_missing_s=_missing_in_windows(t[starts], t[ends], cond),
         signals=Signals(t, raw, filt, level, segs))
 
 
-def _mode_on(t0: np.ndarray, t: np.ndarray, mode):
-    """The logged phases on the scored time base (zero-order hold when it was resampled or cut)."""
+def _phases_on(t0: np.ndarray, t: np.ndarray, mode):
+    """The logged phases on the scored time base (zero-order hold when it was resampled or cut),
+    as ``transients.phase_codes``: a code per sample and the phase names."""
+    from zgtool.report.transients import phase_codes
+
     if mode is None:
         return None
     mode = np.asarray(mode, dtype=object)
     if mode.shape != t0.shape:
         raise ZgtoolError(f"mode: {mode.size} phases for {t0.size} samples")
+    codes, names = phase_codes(mode)
     if t.shape == t0.shape and np.array_equal(t, t0):
-        return mode
-    return mode[np.clip(np.searchsorted(t0, t, side="right") - 1, 0, t0.size - 1)]
+        return codes, names
+    return codes[np.clip(np.searchsorted(t0, t, side="right") - 1, 0, t0.size - 1)], names
 
 
 def _requirements(t, level, segs, threshold_g, floor, enbw, durations, longest, unverifiable, known) -> tuple:

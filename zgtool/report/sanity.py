@@ -169,7 +169,10 @@ def _clipped_at(ch: np.ndarray) -> tuple[float, int] | None:
     for extreme in (float(np.max(ch)), float(np.min(ch))):
         if abs(extreme - med) < CLIP_MIN_G * G0:
             continue
-        at = np.concatenate([[False], ch == extreme, [False]]).astype(np.int8)
+        held = ch == extreme
+        if np.count_nonzero(held) < CLIP_RUN:     # no run of CLIP_RUN samples: not clipped there
+            continue
+        at = np.concatenate([[False], held, [False]]).astype(np.int8)
         edges = np.diff(at)
         runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
         if runs.max() >= CLIP_RUN:

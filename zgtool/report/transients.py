@@ -102,15 +102,30 @@ def _peak(t_s, level_g, mask) -> dict | None:
     return {"peak_g": float(level_g[j]), "t_s": float(t_s[j])}
 
 
+def phase_codes(mode: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Each sample's phase as a code into the phase names, in order of first appearance: one
+    hashing pass (``pandas.factorize``) instead of a comparison of every sample per phase."""
+    import pandas as pd
+
+    codes, names = pd.factorize(np.asarray(mode, dtype=object), use_na_sentinel=False)
+    return codes, [str(n) for n in names]
+
+
+def _phase_mask(codes: np.ndarray, names: list[str], phase: str) -> np.ndarray:
+    return codes == names.index(phase) if phase in names else np.zeros(codes.size, dtype=bool)
+
+
 def hypergravity(t_s: np.ndarray, level_g: np.ndarray, window: tuple[int, int] | None,
-                 mode: np.ndarray | None) -> dict:
-    """Peak level of the boost and of the braking. With logged phases these are the 'ascent'
-    and 'braking' phases; without, the stretches before and after the longest window."""
+                 phases: tuple[np.ndarray, list[str]] | None) -> dict:
+    """Peak level of the boost and of the braking. With logged phases (``phase_codes`` of the
+    mode) these are the 'ascent' and 'braking' phases; without, the stretches before and after
+    the longest window."""
     out = {"overall": _peak(t_s, level_g, np.ones(t_s.size, dtype=bool))}
-    if mode is not None and np.any(mode == "ascent") and np.any(mode == "braking"):
+    codes, names = phases if phases is not None else (None, [])
+    if "ascent" in names and "braking" in names:
         out["basis"] = "logged phases"
-        out["boost"] = _peak(t_s, level_g, mode == "ascent")
-        out["braking"] = _peak(t_s, level_g, mode == "braking")
+        out["boost"] = _peak(t_s, level_g, _phase_mask(codes, names, "ascent"))
+        out["braking"] = _peak(t_s, level_g, _phase_mask(codes, names, "braking"))
     elif window is not None:
         out["basis"] = "before and after the longest window"
         idx = np.arange(t_s.size)
@@ -131,15 +146,18 @@ def peak_label(phase: str, basis: str | None) -> str:
     return f"peak {'before' if phase == 'boost' else 'after'} the longest window"
 
 
-def mode_summary(t_s: np.ndarray, level_g: np.ndarray, mode: np.ndarray | None, threshold_g: float) -> dict | None:
-    """Time in each logged phase, and how much of the 'microgravity' phase was under the threshold."""
-    if mode is None:
+def mode_summary(t_s: np.ndarray, level_g: np.ndarray, phases: tuple[np.ndarray, list[str]] | None,
+                 threshold_g: float) -> dict | None:
+    """Time in each logged phase (``phase_codes`` of the mode), and how much of the
+    'microgravity' phase was under the threshold."""
+    if phases is None:
         return None
-    mode = np.asarray(mode).astype(str)
+    codes, names = phases
     dt = np.diff(t_s, append=t_s[-1])
-    phases = {name: float(dt[mode == name].sum()) for name in dict.fromkeys(mode)}
+    present = np.bincount(codes, minlength=len(names)) > 0     # a phase the resampling left out is not listed
+    phases = {name: float(dt[codes == k].sum()) for k, name in enumerate(names) if present[k]}
     out = {"phase_s": phases}
-    mg = mode == "microgravity"
+    mg = _phase_mask(codes, names, "microgravity")
     if mg.any():
         idx = np.flatnonzero(mg)
         under = float(dt[mg & (level_g < threshold_g)].sum())

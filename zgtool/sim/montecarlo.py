@@ -245,14 +245,18 @@ def summarize(df: pd.DataFrame, required_s: float) -> dict:
     }
 
 
-def write_monte_carlo(df: pd.DataFrame, summary: dict, vehicle, out_dir: Path) -> None:
-    from zgtool.figures import save_figure
+def write_monte_carlo(df: pd.DataFrame, summary: dict, vehicle, out_dir: Path, figures: bool = True) -> None:
+    """monte_carlo.csv, monte_carlo.json and, unless ``figures=False``, monte_carlo.png."""
     from zgtool.io.atomic import atomic_path, write_json
-    from zgtool.sim.plot import monte_carlo_figure
 
     out_dir = Path(out_dir)
     with atomic_path(out_dir / "monte_carlo.csv") as tmp:
         df.to_csv(tmp, index=False)
     write_json(out_dir / "monte_carlo.json", summary)
+    if not figures:
+        return
+    from zgtool.figures import save_figure
+    from zgtool.sim.plot import monte_carlo_figure
+
     save_figure(monte_carlo_figure(df, summary, vehicle.mission.microgravity_threshold_g,
                                    vehicle.mission.required_duration_s), out_dir / "monte_carlo.png")

@@ -171,24 +171,33 @@ def fly(vehicle, gains: GainSet, config: SimConfig, seed: int = 0, progress=None
                          gains, config, seed)
 
 
-def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | None = None) -> dict[str, Path]:
+def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | None = None,
+              figures: bool = True) -> dict[str, Path]:
     """The run folder: flight.csv (SPEC 4.1), flight.ulg, summary.json, mission.png and the
-    microgravity report.html (what `zgtool report flight.csv --html` writes)."""
-    from zgtool.report.assess import assess_log
-    from zgtool.report.html import write_html
-    from zgtool.report.result import ReportResult
-    from zgtool.figures import save_figure
-    from zgtool.sim.plot import mission_figure
-
+    microgravity report.html (what `zgtool report flight.csv --html` writes). ``figures=False``
+    leaves out the two rendered files (mission.png, report.html); the others are the same."""
     out_dir = Path(out_dir)
-    paths = {"csv": out_dir / "flight.csv", "ulog": out_dir / "flight.ulg", "json": out_dir / "summary.json",
-             "figure": out_dir / "mission.png", "html": out_dir / "report.html"}
+    paths = {"csv": out_dir / "flight.csv", "ulog": out_dir / "flight.ulg", "json": out_dir / "summary.json"}
     write_log(result.log, paths["csv"])
     write_log(result.log, paths["ulog"])
     summary = result.to_dict(vehicle)
     write_json(paths["json"], summary)
     if json_path is not None:
         write_json(json_path, summary)
+    if figures:
+        paths.update(_write_figures(result, vehicle, out_dir))
+    return paths
+
+
+def _write_figures(result: MissionResult, vehicle, out_dir: Path) -> dict[str, Path]:
+    """mission.png and report.html; matplotlib loads only here."""
+    from zgtool.figures import save_figure
+    from zgtool.report.assess import assess_log
+    from zgtool.report.html import write_html
+    from zgtool.report.result import ReportResult
+    from zgtool.sim.plot import mission_figure
+
+    paths = {"figure": out_dir / "mission.png", "html": out_dir / "report.html"}
     save_figure(mission_figure(result.log, vehicle.mission.microgravity_threshold_g,
                                f"zgtool simulate ({vehicle.source}): longest window {result.score.longest_window_s:.2f} s "
                                f"measured, {result.score_true.longest_window_s:.2f} s true",
