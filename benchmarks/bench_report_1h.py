@@ -6,9 +6,10 @@ rounds (median of each):
       under 2.5x;
   (c) ``pyulog.ULog(FILE.ulg)`` against (d) ``zgtool report FILE.ulg``: wall within 1.5x.
 Every command runs in its own Python process (interpreter start and imports included for all);
-its peak resident memory comes from ``/usr/bin/time`` when present, else from ``os.wait4`` (the
-flight is generated in a child process, so this one stays small: a forked child's peak counts its
-parent's memory at the fork).
+its peak resident memory and CPU time (user + system, all threads) come from ``/usr/bin/time``
+when present, else from ``os.wait4`` (the flight is generated in a child process, so this one
+stays small: a forked child's peak counts its parent's memory at the fork). The CPU times say
+how much of a wall-time ratio is other work on a shared machine.
 
 The flight: the reference mission flown once by the simulator with ideal sensors (seed 1),
 interpolated to 1 kHz and repeated back to back for an hour, with the vehicle's own white sensor
@@ -77,11 +78,11 @@ def write_flight(folder: Path, hours: float) -> None:
               flush=True)
 
 
-def run_measured(argv: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak resident memory (MB) of one process running ``argv``."""
+def run_measured(argv: list[str]) -> tuple[float, float, float]:
+    """Wall time (s), peak resident memory (MB) and CPU time (s) of one process running ``argv``."""
     with tempfile.TemporaryDirectory() as tmp:
         report, err = Path(tmp) / "time.txt", Path(tmp) / "stderr.txt"
-        timed = [TIME, "-f", "%M", "-o", str(report), *argv] if TIME else argv
+        timed = [TIME, "-f", "%U %S %M", "-o", str(report), *argv] if TIME else argv
         with open(err, "wb") as fh:
             t0 = time.perf_counter()
             proc = subprocess.Popen(timed, stdout=subprocess.DEVNULL, stderr=fh)
@@ -90,8 +91,12 @@ def run_measured(argv: list[str]) -> tuple[float, float]:
         code = os.waitstatus_to_exitcode(status)
         if code != 0:
             raise SystemExit(f"{' '.join(argv)} failed ({code}):\n{err.read_text()[-2000:]}")
-        peak_kib = int(report.read_text().split()[-1]) if TIME else usage.ru_maxrss   # Linux: KiB
-    return wall, peak_kib / 1024.0
+        if TIME:
+            user, system, peak_kib = report.read_text().split()[-3:]
+            cpu, peak_kib = float(user) + float(system), int(peak_kib)
+        else:
+            cpu, peak_kib = usage.ru_utime + usage.ru_stime, usage.ru_maxrss     # Linux: KiB
+    return wall, peak_kib / 1024.0, cpu
 
 
 def main() -> None:
@@ -113,26 +118,26 @@ def main() -> None:
         py, zg = [sys.executable, "-c"], [sys.executable, "-m", "zgtool", "report"]
         cases = {"pandas.read_csv": py + [PANDAS, str(csv)], "zgtool report CSV": zg + [str(csv)],
                  "pyulog.ULog": py + [PYULOG, str(ulg)], "zgtool report ULog": zg + [str(ulg)]}
-        walls = {k: [] for k in cases}
-        peaks = {k: [] for k in cases}
+        runs = {k: [] for k in cases}
         for r in range(args.runs):
             for name, argv in cases.items():
-                wall, peak = run_measured(argv)
-                walls[name].append(wall)
-                peaks[name].append(peak)
-                print(f"run {r + 1}: {name:20s} {wall:7.2f} s {peak:8.0f} MB", flush=True)
-    med = {k: (statistics.median(walls[k]), statistics.median(peaks[k])) for k in cases}
+                runs[name].append(run_measured(argv))
+                wall, peak, cpu = runs[name][-1]
+                print(f"run {r + 1}: {name:20s} {wall:7.2f} s wall {cpu:7.2f} s CPU {peak:8.0f} MB", flush=True)
+    med = {k: tuple(statistics.median(x[i] for x in runs[k]) for i in range(3)) for k in cases}
     print(f"\nmedians of {args.runs} runs ({csv.stat().st_size / 1e6:.0f} MB CSV, "
           f"{ulg.stat().st_size / 1e6:.0f} MB ULog; {os.cpu_count()} cores):")
-    for name, (wall, peak) in med.items():
-        print(f"  {name:20s} {wall:7.2f} s {peak:8.0f} MB peak")
+    for name, (wall, peak, cpu) in med.items():
+        print(f"  {name:20s} {wall:7.2f} s wall {cpu:7.2f} s CPU {peak:8.0f} MB peak")
     checks = [("CSV wall, zgtool / pandas", med["zgtool report CSV"][0] / med["pandas.read_csv"][0], 2.0),
               ("CSV peak memory, zgtool / pandas", med["zgtool report CSV"][1] / med["pandas.read_csv"][1], 2.5),
               ("ULog wall, zgtool / pyulog", med["zgtool report ULog"][0] / med["pyulog.ULog"][0], 1.5)]
     for label, ratio, target in checks:
         print(f"  {label:34s} {ratio:5.2f}x (target < {target:g}x): {'PASS' if ratio < target else 'FAIL'}")
-    ulog_mem = med["zgtool report ULog"][1] / med["pyulog.ULog"][1]
-    print(f"  {'ULog peak memory, zgtool / pyulog':34s} {ulog_mem:5.2f}x (no target)")
+    for label, a, b, i in (("ULog peak memory, zgtool / pyulog", "zgtool report ULog", "pyulog.ULog", 1),
+                           ("CSV CPU time, zgtool / pandas", "zgtool report CSV", "pandas.read_csv", 2),
+                           ("ULog CPU time, zgtool / pyulog", "zgtool report ULog", "pyulog.ULog", 2)):
+        print(f"  {label:34s} {med[a][i] / med[b][i]:5.2f}x (no target)")
 
 
 if __name__ == "__main__":

@@ -55,3 +55,34 @@ def test_report_html_without_figures_keeps_the_tables_and_the_json(tmp_path):
     assert full.count("<img") >= 3 and "<img" not in bare
     assert "Figures not rendered" in bare and "Figures of merit" in bare and "One-third-octave bands" in bare
     assert json.loads((tmp_path / "with.json").read_text()) == json.loads((tmp_path / "bare.json").read_text())
+
+
+def test_write_run_rasterises_each_figure_once_and_none_without_figures(tmp_path, monkeypatch):
+    # Every figure of the run folder is drawn to pixels and encoded once: mission.png and each
+    # figure the report page embeds (matplotlib's layout pass draws nothing); figures=False none.
+    import matplotlib.image
+
+    from zgtool.report import plots
+    from zgtool.report.assess import assess_log
+    from zgtool.sim.run import fly, write_run
+    from zgtool.sim.simulator import SimConfig
+    from zgtool.tuning.defaults import resolve_gains
+    from zgtool.vehicle import load_vehicle
+
+    vehicle = load_vehicle()
+    result = fly(vehicle, resolve_gains(vehicle), SimConfig(max_time_s=3.0), seed=2)
+    drawn = []
+    original = matplotlib.image.imsave
+
+    def counted(fname, arr, **kwargs):
+        drawn.append(arr.shape)
+        return original(fname, arr, **kwargs)
+
+    monkeypatch.setattr(matplotlib.image, "imsave", counted)
+    (tmp_path / "bare").mkdir()
+    write_run(result, vehicle, tmp_path / "bare", figures=False)
+    assert drawn == []
+    (tmp_path / "full").mkdir()
+    write_run(result, vehicle, tmp_path / "full")
+    expected = 1 + len(list(plots.flight_figures(assess_log(result.log, vehicle))))
+    assert len(drawn) == expected
