@@ -206,9 +206,9 @@ def test_monte_carlo_that_would_run_for_hours_needs_confirmation():
     from zgtool.errors import ParameterError
     from zgtool.sim.montecarlo import CONFIRM_ABOVE_S, check_runs, estimate_wall_s
 
-    n = 5000
+    n = 50_000   # at the compiled loop's ~0.3 s per 60 s mission, over an hour on 2 workers
     assert estimate_wall_s(n, SimConfig(), 2) > CONFIRM_ABOVE_S
-    with pytest.raises(ParameterError, match=r"^n 5000: would run for up to \d+\.\d h .*confirm_long$") as exc:
+    with pytest.raises(ParameterError, match=r"^n 50000: would run for up to \d+\.\d h .*confirm_long$") as exc:
         check_runs(n, 0, SimConfig(), 2, confirm_long=False)
     assert exc.value.render({"n": "--monte-carlo", "confirm_long": "--yes"}.get).endswith("give --yes")
     check_runs(n, 0, SimConfig(), 2, confirm_long=True)                  # confirmed: accepted
