@@ -47,7 +47,8 @@ from numpy.polynomial import legendre
 
 from zgtool.atmosphere import isa_density
 from zgtool.diagnosis.noise import MODEL_TOLERANCE, stand_residuals, thrust_uncertainty_n
-from zgtool.diagnosis.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
+from zgtool.diagnosis.replay import (MomentumInflow, ReplayData, full_servo_positions, model_output, servo_defaults,
+                                     vehicle_plant)
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
 from zgtool.dynamics.model import build_model
 
@@ -70,6 +71,7 @@ class Parameter:
 
 
 EFFECT_PARAMETERS_UNITS = {p: spec[1] for params in EFFECT_PARAMETERS.values() for p, spec in params.items()}
+EFFECT_PARAMETERS_UNITS["solidity_lift_slope"] = "1"
 #: The nuisance parameter servo candidates are refitted with (not an effect parameter).
 SKEW = "command_skew_s"
 
@@ -132,15 +134,17 @@ class Context:
     def predict_spec(self, spec: dict, physical: bool = False) -> Prediction:
         """The model with some effects switched on: ``spec`` = {"plant": PlantParams fields,
         "servo": {"tau", "width", "delay", "skew"}, "bias": accelerometer offset (3,) on top of
-        the model's}. With read-back positions the forces use the measured positions (servo
-        effects show in the servo channel) unless ``physical``: then they use the modelled ones,
-        as a log without read-back does."""
+        the model's, "inflow": momentum-theory inflow's solidity x lift slope}. With read-back
+        positions the forces use the measured positions (servo effects show in the servo channel)
+        unless ``physical``: then they use the modelled ones, as a log without read-back does."""
         plant_fields, servo, bias = spec.get("plant", {}), spec.get("servo", {}), spec.get("bias")
+        inflow = spec.get("inflow")
         modelled = not self.data.positions_measured or physical
         pos = self.positions(servo)
-        if plant_fields or (modelled and (servo or physical)):
+        if plant_fields or inflow is not None or (modelled and (servo or physical)):
             plant = dataclasses.replace(self.plant, **plant_fields) if plant_fields else self.plant
-            out = model_output(self.data, plant, positions=pos[0] if modelled else None, angular=False)
+            mom = None if inflow is None else MomentumInflow.of(self.vehicle, inflow)
+            out = model_output(self.data, plant, positions=pos[0] if modelled else None, angular=False, inflow=mom)
             return self._prediction(out.specific_force, out.energy_j, plant, pos, bias)
         return self._prediction(self.base.acc - self.bias, self.base_energy, self.plant, pos, bias)
 
@@ -162,21 +166,27 @@ class Context:
         return out
 
     def _noise_model(self) -> dict[str, np.ndarray]:
-        """sigma per channel and used sample: measurement noise (from the log's high band) and
-        model floor (stated tolerance; for the vertical force the thrust curve's local
-        uncertainty, summed over the rotors since they share one curve)."""
+        """sigma per channel and used sample: measurement noise (from the log's high band; larger
+        by 1/sqrt(support) where the filter's weight falls partly on left-out samples, as a
+        one-sided mean of half the samples has twice the variance) and model floor (stated
+        tolerance; for the vertical force the thrust curve's local uncertainty, summed over the
+        rotors since they share one curve)."""
         d, ms = self.data, self.data.meas_sigma
-        n = int(d.use.sum())
+        gain = 1.0 / np.sqrt(np.clip(d.support[d.use], 1e-3, 1.0))
         out = {}
+
+        def floor(meas: float, tol: float) -> np.ndarray:
+            return np.hypot(meas * gain, tol)
+
         for a in "xyz":
-            out[f"acc_{a}"] = np.full(n, np.hypot(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"]))
-            out[f"sens_{a}"] = np.full(n, np.hypot(ms[f"sens_{a}"], MODEL_TOLERANCE["sens"]))
+            out[f"acc_{a}"] = floor(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"])
+            out[f"sens_{a}"] = floor(ms[f"sens_{a}"], MODEL_TOLERANCE["sens"])
         out["acc_z"] = np.sqrt(out["acc_z"] ** 2 + self._thrust_sigma_mps2() ** 2)
         for i in range(4):
             if f"servo_{i + 1}" in ms:
-                out[f"servo_{i + 1}"] = np.full(n, np.hypot(ms[f"servo_{i + 1}"], MODEL_TOLERANCE["servo"]))
+                out[f"servo_{i + 1}"] = floor(ms[f"servo_{i + 1}"], MODEL_TOLERANCE["servo"])
         if "rpm" in ms:
-            out["rpm"] = np.full(n, np.hypot(ms["rpm"], MODEL_TOLERANCE["rpm"]))
+            out["rpm"] = floor(ms["rpm"], MODEL_TOLERANCE["rpm"])
         return out
 
     def _stand_points(self):
@@ -243,7 +253,7 @@ class Candidate:
 
 
 def _inflow(th) -> dict:
-    return {"plant": {"inflow_slope_n_per_mps": float(th[0]), "vortex_ring_loss": float(th[1])}}
+    return {"inflow": float(th[0])}
 
 
 def _ground(th) -> dict:
@@ -286,8 +296,7 @@ def candidates_for(dt_s: float) -> tuple["Candidate", ...]:
     credited with what the logger's sampling did."""
     skew = _skew(dt_s)
     return (
-        Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.5, 3.0)),
-                                   Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow),
+        Candidate("rotor_inflow", (Parameter("solidity_lift_slope", 0.0, 4.0, (0.05, 0.3, 1.0)),), _inflow),
         Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
         Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (1.0,)),
                                 Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag, linear=True),
@@ -330,6 +339,8 @@ def joint(found, cand: Candidate) -> Candidate:
             one = c.spec(th[a:b])
             out["plant"].update(one.get("plant", {}))
             out["servo"].update(one.get("servo", {}))
+            if one.get("inflow") is not None:
+                out["inflow"] = one["inflow"]
             if one.get("bias") is not None:
                 out["bias"] = one["bias"] if out["bias"] is None else out["bias"] + one["bias"]
         return out

@@ -24,12 +24,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import signal
 
 from zgtool.constants import G0
 from numba import njit
 
-from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, PlantParams, _forces_k
+from zgtool.dynamics.plant import (_P_AX, _P_AY, _P_IXX, _P_IYY, _P_IZZ, _P_MASS, _SX, _SY, N_INPUT, PlantParams,
+                                   _forces_k, air_density_k)
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
@@ -37,6 +38,7 @@ from zgtool.diagnosis.missing import bridge_missing
 from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
                                     white_density)
 from zgtool.dynamics.model import actuator_params, build_model
+from zgtool.models.inflow import momentum_thrust
 from zgtool.models.servo import simulate_servo
 from zgtool.report.assess import assess_log
 from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
@@ -46,14 +48,20 @@ EXCLUDED_MODES = ("terminate",)
 #: Samples in ground CONTACT are left out: skids (low-passed height) closer to the ground than
 #: this (m). The plant's contact spring acts only below 0 m; 0.05 m is 2.5 sigma of the raw
 #: position noise (0.02 m), and far more of the low-passed one. Samples merely near the ground are
-#: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2).
+#: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2, 10-30 % of thrust in
+#: the first decimetres of the lift-off).
 MIN_HEIGHT_M = 0.05
-#: Samples this many low-pass periods (1/cutoff) from a left-out stretch are left out as well:
-#: the 8th-order zero-phase Butterworth's impulse response has decayed below 1 % by then.
-EDGE_MARGIN_CYCLES = 1.5
-#: The same for ground contact, longer: lift-off releases the contact load and starts a ~50 m/s^2
-#: climb step at once, and at 1.5 periods 1 % of that (0.5 m/s^2) is still 20 noise floors.
-CONTACT_MARGIN_CYCLES = 2.0
+#: Left-out samples (contact, motors cut, long gaps, outside the log) are left out of the filter
+#: too, not only of the comparison: every signal is low-passed by normalized convolution,
+#: L(w x) / L(w) with w the kept-sample mask (Knutsson & Westin, "Normalized and differential
+#: convolution", IEEE CVPR 1993), so the contact load never leaks into the lift-off through the
+#: filter's memory. A sample is used when at least this share of the filter's weight L(w) falls
+#: on kept samples: at the edge of a stretch (a one-sided mean, half the weight) the measurement
+#: noise is sqrt(2) larger, which the noise model carries (``ReplayData.support``).
+MIN_FILTER_SUPPORT = 0.5
+#: Zero padding outside the log, in low-pass periods (1/cutoff): the 8th-order zero-phase
+#: Butterworth's impulse response has decayed far below 1e-3 by then.
+PAD_CYCLES = 3.0
 #: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
 #: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
 MIN_USED_SAMPLES = 50
@@ -89,14 +97,22 @@ class ReplayData:
     independent: float = 1.0              # independent samples per decimated sample (noise model)
     bridged_samples: int = 0              # missing samples bridged before filtering
     source: str = "<memory>"
+    keep_full: np.ndarray | None = None      # (N,) 1 on the samples kept in the filter, 0 on those left out
+    support_full: np.ndarray | None = None   # (N,) L(w): share of the filter's weight on kept samples
 
     @property
     def positions_measured(self) -> bool:
         return self.servo_pos_us is not None
 
+    @property
+    def support(self) -> np.ndarray:
+        """(n,) share of the filter's weight on kept samples at each decimated sample."""
+        return self.support_full[self.index]
+
     def lowpass_decimate(self, full: np.ndarray) -> np.ndarray:
-        """Run a full-rate signal through the same low-pass and decimation as the log."""
-        return signal.sosfiltfilt(self.sos, full, axis=0)[self.index]
+        """Run a full-rate signal through the same low-pass (over the kept samples only,
+        ``masked_lowpass``) and decimation as the log."""
+        return masked_lowpass(self.sos, full, self.keep_full, self.support_full)[self.index]
 
     def lowpass_decimate_model(self, grid: np.ndarray) -> np.ndarray:
         """The same for a signal on the model grid (``model_index``): interpolated back to the
@@ -143,7 +159,6 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     acc_ned = np.gradient(vel, t, axis=0)
     kin_full = np.einsum("nji,nj->ni", rot, acc_ned - g_ned)          # R^T (dv/dt - g)
     gyro = log.stack(GYRO)
-    alpha = np.gradient(signal.sosfiltfilt(sos, gyro, axis=0), t, axis=0)[index]
     has_pos = all(name in log for name in SERVO_POS)
     x = _plant_states(log, q, rot, vel, gyro)
     mode_full = np.asarray(log.mode, dtype=object) if log.mode is not None else np.full(t.size, "", dtype=object)
@@ -154,23 +169,23 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     # at well under a centimetre, and nothing else in the plant cares about centimetres.
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
-    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
-    # Keep away from left-out stretches by the filter's memory, or their (unmodelled) loads
-    # leak into the kept samples through the low-pass.
-    use_full = _erode(use_full, EDGE_MARGIN_CYCLES / cutoff_hz * fs)
-    use_full &= _erode(height > MIN_HEIGHT_M, CONTACT_MARGIN_CYCLES / cutoff_hz * fs)
+    keep = ((t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
+            & (height > MIN_HEIGHT_M)).astype(float)
+    support_full = masked_lowpass(sos, keep, keep, 1.0)
+    use_full = (keep > 0.5) & (support_full >= MIN_FILTER_SUPPORT)
     use = use_full[index]
     if use.sum() < MIN_USED_SAMPLES:
         raise ZgtoolError(f"{log.source}: field 'pos_d_m': {int(use.sum())} airborne samples at {fs / d_step:.0f} Hz "
                           f"left to replay ({bridged} missing samples bridged); the fit needs {MIN_USED_SAMPLES}")
-    lp = lambda a: signal.sosfiltfilt(sos, a, axis=0)[index]  # noqa: E731
+    lp = lambda a: masked_lowpass(sos, a, keep, support_full)[index]  # noqa: E731
     has_rpm = all(name in log for name in ROTOR_RPM)
     rpm = log.stack(ROTOR_RPM).mean(axis=1) / vehicle.rotor.speed_rpm if has_rpm else None
+    alpha = np.gradient(masked_lowpass(sos, gyro, keep, support_full), t, axis=0)[index]
     sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos, log.stack(ACC) - kin_full)
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
                       model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
-                      independent_fraction(sos, fs, fs / d_step), bridged, log.source)
+                      independent_fraction(sos, fs, fs / d_step), bridged, log.source, keep, support_full)
     x[:, 13:17] = data.servo_pos_us if has_pos else full_servo_positions(data, vehicle)
     return data
 
@@ -200,9 +215,26 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool,
     return out
 
 
-def _erode(mask: np.ndarray, margin_samples: float) -> np.ndarray:
-    margin = int(round(margin_samples))
-    return ndimage.binary_erosion(mask, np.ones(2 * margin + 1, dtype=bool), border_value=0)
+def masked_lowpass(sos: np.ndarray, x: np.ndarray, keep: np.ndarray, support) -> np.ndarray:
+    """Zero-phase low-pass of ``x`` (along axis 0) over the kept samples only: L(keep x) / support,
+    support = L(keep) (normalized convolution; ``MIN_FILTER_SUPPORT``), the log zero-padded at
+    both ends so that outside it counts as left out."""
+    x = np.asarray(x, dtype=float)
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    pad = _pad_samples(sos)
+    z = np.zeros((pad,) + x.shape[1:])
+    y = signal.sosfiltfilt(sos, np.concatenate([z, keep.reshape(shape) * x, z]), axis=0,
+                           padtype=None)[pad:pad + x.shape[0]]
+    s = np.asarray(support, dtype=float)
+    return y / np.maximum(s, 1e-12).reshape(shape) if s.ndim else y / s
+
+
+def _pad_samples(sos: np.ndarray) -> int:
+    """``PAD_CYCLES`` periods of the low-pass's cut-off, in samples (the cut-off read off the
+    design: the -3 dB point of one pass)."""
+    w, h = signal.sosfreqz(sos, worN=4096)
+    cut = float(w[np.argmax(np.abs(h) < 1.0 / np.sqrt(2.0))]) / (2.0 * np.pi)   # cycles per sample
+    return int(np.ceil(PAD_CYCLES / max(cut, 1e-6)))
 
 
 def _plant_states(log: FlightLog, q, rot, vel, gyro) -> np.ndarray:
@@ -248,32 +280,53 @@ class ModelOutput:
     energy_j: np.ndarray         # (n,) shaft energy drawn (J)
 
 
+@dataclass(frozen=True)
+class MomentumInflow:
+    """Rotor inflow by blade-element momentum theory (``zgtool.models.inflow``), applied on top of
+    the plant's thrust: blade solidity times lift-curve slope, disk area, tip speed."""
+
+    solidity_lift_slope: float
+    area_m2: float
+    tip_speed_mps: float
+
+    @classmethod
+    def of(cls, vehicle, solidity_lift_slope: float) -> "MomentumInflow":
+        r = vehicle.rotor
+        return cls(float(solidity_lift_slope), r.disk_area_m2, r.speed_rpm * np.pi / 30.0 * r.diameter_m / 2.0)
+
+
 def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None,
-                 angular: bool = True) -> ModelOutput:
+                 angular: bool = True, inflow: MomentumInflow | None = None) -> ModelOutput:
     """The plant's specific force and angular acceleration along the log (equation error's model side).
 
     Evaluated at the full log rate, then low-passed and decimated like the measurements (the
     thrust curve is non-linear: filtering the states first would bias the fast transients).
     Energy is integrated sample by sample with the model's own shaft power (forward Euler).
     ``positions`` (full rate, us) replace the servo positions of the log; ``angular`` False
-    leaves the angular acceleration out (NaN; diagnose compares forces only)."""
+    leaves the angular acceleration out (NaN; diagnose compares forces only); ``inflow`` replaces
+    each rotor's thrust by the momentum-theory thrust at its axial speed."""
     x = np.ascontiguousarray(data.x_full[data.model_index])
     if positions is not None:
         x = x.copy()
         x[:, 13:17] = positions[data.model_index]
     t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
     pv, tt, qt = plant.packed
-    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt)
+    mom = np.zeros(3) if inflow is None else np.array([inflow.solidity_lift_slope, inflow.area_m2,
+                                                        inflow.tip_speed_mps])
+    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt, mom)
     dec = data.dec_in_model
     alpha_dec = data.lowpass_decimate_model(alpha) if angular else np.full((dec.size, 3), np.nan)
     return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
 
 
 @njit(cache=True)
-def _replay_loads_k(x, t, cd, pv, tt, qt):
+def _replay_loads_k(x, t, cd, pv, tt, qt, mom):
     """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
     specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
-    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power)."""
+    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power).
+    ``mom`` (solidity x lift slope, disk area, tip speed; 0: off): each rotor's thrust replaced by
+    the momentum-theory thrust at the body's axial speed (no wind in a replay), forces and moments
+    corrected by the difference."""
     n = x.shape[0]
     sf, alpha = np.empty((n, 3)), np.empty((n, 3))
     thrust, energy = np.empty(n), np.empty(n)
@@ -288,6 +341,14 @@ def _replay_loads_k(x, t, cd, pv, tt, qt):
         row[17] = e
         u[12] = cd[k]
         power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
+        if mom[0] > 0.0:
+            density = air_density_k(-row[2])
+            for i in range(4):
+                d_t = momentum_thrust(thrusts[i], -row[5], density, mom[1], mom[2], mom[0]) - thrusts[i]
+                thrusts[i] += d_t
+                fm[2] -= d_t
+                fm[3] -= _SY[i] * pv[_P_AY] * d_t
+                fm[4] += _SX[i] * pv[_P_AX] * d_t
         sf[k, 0], sf[k, 1], sf[k, 2] = fm[0] / m, fm[1] / m, fm[2] / m
         p, q, rr = row[10], row[11], row[12]
         alpha[k, 0] = q * rr * (iyy - izz) / ixx + fm[3] / ixx

@@ -46,8 +46,11 @@ from scipy.optimize import least_squares
 
 from zgtool.diagnosis.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
                                         candidates_for, joint)
-from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
+from zgtool.atmosphere import isa_density
+from zgtool.constants import G0
+from zgtool.diagnosis.replay import WINDOW_S, MomentumInflow, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
+from zgtool.models.inflow import hover_slope_n_per_mps
 
 #: Information a candidate must add to be named (BIC drop, in the noise model's units). Kass &
 #: Raftery (JASA 90(430), 1995, sec. 3.2) call a drop above 10 "very strong" evidence; 30 leaves
@@ -264,11 +267,23 @@ def with_effect(vehicle, name: str, values: dict):
     parameters outright, except accel_bias, which is fitted on top of the model's bias."""
     effects = {k: dict(v) for k, v in vehicle.effects.items()}
     values = {k: v for k, v in values.items() if k != SKEW}
+    if "solidity_lift_slope" in values:
+        values = linear_inflow(vehicle, values["solidity_lift_slope"])
     if name == "accel_bias":
         old = effects.get(name, {})
         values = {k: float(old.get(k, 0.0)) + float(v) for k, v in values.items()}
     effects[name] = {k: float(v) for k, v in values.items()}
     return dataclasses.replace(vehicle, effects=effects)
+
+
+def linear_inflow(vehicle, solidity_lift_slope: float) -> dict:
+    """The plant's rotor_inflow law (one climb slope, linear in climb speed) closest to the
+    momentum-theory law at hover: its slope at the hover thrust, sea-level density."""
+    mom = MomentumInflow.of(vehicle, solidity_lift_slope)
+    hover_n = vehicle.airframe.mass_kg * G0 / 4.0
+    slope = hover_slope_n_per_mps(solidity_lift_slope, hover_n, float(isa_density(0.0)), mom.area_m2,
+                                  mom.tip_speed_mps)
+    return {"climb_slope_n_per_mps": slope, "vortex_ring_loss": 0.0}
 
 
 def trajectory_gap(data, vehicle) -> float | None:
