@@ -148,6 +148,22 @@ class Context:
             return self._prediction(out.specific_force, out.energy_j, plant, pos, bias)
         return self._prediction(self.base.acc - self.bias, self.base_energy, self.plant, pos, bias)
 
+    def plant_inflow(self, solidity_lift_slope: float) -> dict:
+        """The simulator's rotor_inflow law (thrust -= slope x climb speed x density ratio, per
+        rotor; no vortex-ring dip) closest to the momentum-theory law along this flight: the slope
+        fitted by least squares to the momentum law's change of total thrust on the used samples.
+        What a vehicle file can carry until the plant has the momentum law."""
+        d, pos = self.data, self.base_servo
+        out = [model_output(d, self.plant, positions=pos, angular=False, inflow=mom).thrust_n
+               for mom in (None, MomentumInflow.of(self.vehicle, solidity_lift_slope))]
+        rows = d.model_index[d.dec_in_model]
+        x = d.x_full[rows]
+        basis = -4.0 * (-x[:, 5]) * isa_density(-x[:, 2]) / self.plant.stand_density
+        u = d.use
+        den = float(basis[u] @ basis[u])
+        slope = float(basis[u] @ (out[1] - out[0])[u]) / den if den > 0 else 0.0
+        return {"climb_slope_n_per_mps": slope, "vortex_ring_loss": 0.0}
+
     # --- channels and their noise -------------------------------------------------------------
     def residuals(self, pred: Prediction) -> dict[str, np.ndarray]:
         """Measured minus model, per channel, on the samples the comparison uses."""
@@ -243,6 +259,7 @@ class Candidate:
     #                           drag terms are (the plant adds them to the force; the energy drawn
     #                           depends on the rotor torque only), and so is the offset
     nuisances: int = 0        # trailing parameters that are nuisances, not the effect's
+    law: str = ""             # which law of the effect, when the library offers more than one
 
     def predict(self, ctx: Context, theta, physical: bool = False) -> Prediction:
         return ctx.predict_spec(self.spec(np.asarray(theta, dtype=float)), physical)
@@ -252,7 +269,11 @@ class Candidate:
         return self.parameters[:len(self.parameters) - self.nuisances]
 
 
-def _inflow(th) -> dict:
+def _inflow_linear(th) -> dict:
+    return {"plant": {"inflow_slope_n_per_mps": float(th[0]), "vortex_ring_loss": float(th[1])}}
+
+
+def _inflow_momentum(th) -> dict:
     return {"inflow": float(th[0])}
 
 
@@ -296,7 +317,10 @@ def candidates_for(dt_s: float) -> tuple["Candidate", ...]:
     credited with what the logger's sampling did."""
     skew = _skew(dt_s)
     return (
-        Candidate("rotor_inflow", (Parameter("solidity_lift_slope", 0.0, 4.0, (0.05, 0.3, 1.0)),), _inflow),
+        Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.5, 3.0)),
+                                   Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow_linear, law="linear"),
+        Candidate("rotor_inflow", (Parameter("solidity_lift_slope", 0.0, 4.0, (0.05, 0.3, 1.0)),), _inflow_momentum,
+                  law="momentum"),
         Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
         Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (1.0,)),
                                 Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag, linear=True),
@@ -346,4 +370,4 @@ def joint(found, cand: Candidate) -> Candidate:
         return out
 
     return Candidate(cand.name, params + cand.parameters, spec, linear=all(c.linear for c in parts),
-                     nuisances=cand.nuisances)
+                     nuisances=cand.nuisances, law=cand.law)

@@ -46,11 +46,8 @@ from scipy.optimize import least_squares
 
 from zgtool.diagnosis.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
                                         candidates_for, joint)
-from zgtool.atmosphere import isa_density
-from zgtool.constants import G0
-from zgtool.diagnosis.replay import WINDOW_S, MomentumInflow, prepare, trajectory_replay, vehicle_plant
+from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
-from zgtool.models.inflow import hover_slope_n_per_mps
 
 #: Information a candidate must add to be named (BIC drop, in the noise model's units). Kass &
 #: Raftery (JASA 90(430), 1995, sec. 3.2) call a drop above 10 "very strong" evidence; 30 leaves
@@ -136,6 +133,7 @@ class CandidateFit:
     moved: tuple[str, ...]          # channels the candidate can move
     nuisances: dict                 # profiled nuisances (thrust-curve correction, state skew)
     ambiguity: tuple[float, ...] = ()   # per parameter: half-width no fit can resolve (added to the interval)
+    cand: Candidate | None = None       # the library's candidate fitted (without the effects found before it)
     delta_bic: float = 0.0
     gap_after: float | None = None
     named: bool = False
@@ -200,6 +198,15 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     ambiguity = tuple(ctx.dt_s if p.name == "delay_s" else 0.0 for p in cand.parameters)
     return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis,
                         ambiguity)
+
+
+def best_law(fits: list[CandidateFit]) -> list[CandidateFit]:
+    """One fit per effect, best drop first: of an effect offered with several laws (rotor_inflow:
+    linear in climb speed, or momentum theory), the law the data support best."""
+    kept = {}
+    for f in sorted(fits, key=lambda f: -f.delta_bic):
+        kept.setdefault(f.name, f)
+    return list(kept.values())
 
 
 def score(ctx: Context, fits: list[CandidateFit], base_chi2: float, base_k: int = 0) -> None:
@@ -267,23 +274,12 @@ def with_effect(vehicle, name: str, values: dict):
     parameters outright, except accel_bias, which is fitted on top of the model's bias."""
     effects = {k: dict(v) for k, v in vehicle.effects.items()}
     values = {k: v for k, v in values.items() if k != SKEW}
-    if "solidity_lift_slope" in values:
-        values = linear_inflow(vehicle, values["solidity_lift_slope"])
+
     if name == "accel_bias":
         old = effects.get(name, {})
         values = {k: float(old.get(k, 0.0)) + float(v) for k, v in values.items()}
     effects[name] = {k: float(v) for k, v in values.items()}
     return dataclasses.replace(vehicle, effects=effects)
-
-
-def linear_inflow(vehicle, solidity_lift_slope: float) -> dict:
-    """The plant's rotor_inflow law (one climb slope, linear in climb speed) closest to the
-    momentum-theory law at hover: its slope at the hover thrust, sea-level density."""
-    mom = MomentumInflow.of(vehicle, solidity_lift_slope)
-    hover_n = vehicle.airframe.mass_kg * G0 / 4.0
-    slope = hover_slope_n_per_mps(solidity_lift_slope, hover_n, float(isa_density(0.0)), mom.area_m2,
-                                  mom.tip_speed_mps)
-    return {"climb_slope_n_per_mps": slope, "vortex_ring_loss": 0.0}
 
 
 def trajectory_gap(data, vehicle) -> float | None:
@@ -346,7 +342,7 @@ class Diagnoser:
             if f.delta_bic <= self.threshold:
                 f.why = f"BIC drop {f.delta_bic:.1f} does not clear {self.threshold:g}"
                 return None
-            cand = joint(found, next(c for c in self._library(ctx) if c.name == f.name))
+            cand = joint(found, f.cand)
             f.gap_after = physical_gap(ctx, cand.predict(ctx, f.theta, physical=True))
             removed = 1.0 - (f.gap_after / base_gap) ** 2 if base_gap > 0 else 0.0
             if removed >= self.gap_margin:
@@ -356,40 +352,48 @@ class Diagnoser:
                      f"needs {self.gap_margin:.0%}")
         return None
 
-    def _search(self, ctx: Context) -> tuple[list, list, dict]:
+    def _search(self, ctx: Context) -> tuple[list, list, list, dict]:
         """Effects in turn: each round refits the found ones together with every remaining
-        candidate (``candidates.joint``) and keeps the first that passes ``_judge``."""
-        found, rounds, k = [], [], 0
+        candidate (``candidates.joint``) and keeps the first that passes ``_judge``. Returns the
+        effects found, every round's fits, the fit named in each round (not always the round's best
+        drop: ``_judge`` may pass over it) and why the search stopped."""
+        found, rounds, winners, k = [], [], [], 0
         base_chi2 = chi2_eff(ctx, weighted(ctx, ctx.residuals(ctx.base))[0])
         base_gap = physical_gap(ctx, ctx.predict_spec({}, physical=True))
         while len(found) < self.max_effects:
             taken = {c.name for c, _ in found}
-            fits = [fit_candidate(ctx, joint(found, c)) for c in self._library(ctx) if c.name not in taken]
+            fits = []
+            for c in self._library(ctx):
+                if c.name not in taken:
+                    fits.append(dataclasses.replace(fit_candidate(ctx, joint(found, c)), cand=c))
             if not fits:
-                return found, rounds, {"reason": "no candidates left"}
+                return found, rounds, winners, {"reason": "no candidates left"}
             score(ctx, fits, base_chi2, k)
-            fits.sort(key=lambda f: -f.delta_bic)
+            fits = best_law(fits)
             rounds.append(fits)
             best = self._judge(ctx, found, fits, base_gap)
             if best is None:
-                return found, rounds, {"reason": "no remaining candidate both clears the threshold and shrinks the "
+                return found, rounds, winners, {"reason": "no remaining candidate both clears the threshold and shrinks the "
                                                  "physical gap", "effect": fits[0].name,
                                        "delta_bic": fits[0].delta_bic, "why": fits[0].why}
-            cand = next(c for c in self._library(ctx) if c.name == best.name)
-            found = _with_theta([c for c, _ in found] + [cand], best.theta)
+            winners.append(best)
+            found = _with_theta([c for c, _ in found] + [best.cand], best.theta)
             base_chi2, k, base_gap = best.chi2, best.k, best.gap_after
-        return found, rounds, {"reason": "cap", "max_effects": self.max_effects}
+        return found, rounds, winners, {"reason": "cap", "max_effects": self.max_effects}
 
-    def _steps(self, found, rounds, gap_ctx: Context) -> tuple[list, Prediction, object]:
+    def _steps(self, found, winners, gap_ctx: Context) -> tuple[list, Prediction, object]:
         """Per round: the gaps (physical force replay, trajectory replay) on the gap log with the
         effects found so far, as that round's joint fit has them; the last prediction and vehicle."""
         steps, pred, veh = [], gap_ctx.predict_spec({}, physical=True), self.vehicle
-        for i, fit in enumerate(r[0] for r in rounds[:len(found)]):
+        for i, fit in enumerate(winners):
             sub = _with_theta([c for c, _ in found[:i + 1]], fit.theta)
             pred = joint(sub[:-1], sub[-1][0]).predict(gap_ctx, fit.theta, physical=True)
             veh = self.vehicle
             for c, th in sub:
-                veh = with_effect(veh, c.name, {p.name: float(v) for p, v in zip(c.parameters, th) if p.name != SKEW})
+                values = {p.name: float(v) for p, v in zip(c.parameters, th) if p.name != SKEW}
+                if c.law == "momentum":   # the plant has the linear law only: its closest slope
+                    values = gap_ctx.plant_inflow(values["solidity_lift_slope"])
+                veh = with_effect(veh, c.name, values)
             steps.append({"step": i + 1, "effect": fit.name, "score": fit.delta_bic, "delta_bic": fit.delta_bic,
                           "parameters": _split(fit.parameters(), sub), "gap_after": physical_gap(gap_ctx, pred),
                           "gap_after_trajectory": trajectory_gap(gap_ctx.data, veh),
@@ -403,11 +407,11 @@ class Diagnoser:
         held_out = len(logs) > 1
         ctx, nuisances = self.context(logs[0])
         gap_ctx = self.context(logs[1])[0] if held_out else ctx
-        found, rounds, stopped = self._search(ctx)
-        steps, pred_after, veh = self._steps(found, rounds, gap_ctx)
-        final = rounds[len(found) - 1][0] if found else None
+        found, rounds, winners, stopped = self._search(ctx)
+        steps, pred_after, veh = self._steps(found, winners, gap_ctx)
+        final = winners[-1] if found else None
         # the effects as the last joint fit has them (every one refitted with all the others)
-        effects = tuple({"effect": c.name, "parameters": _split(final.parameters(), found)[c.name],
+        effects = tuple({"effect": c.name, **({"law": c.law} if c.law else {}), "parameters": _split(final.parameters(), found)[c.name],
                          "model_values": dict(veh.effects[c.name]), "found_at_step": i + 1,
                          "score": steps[i]["score"], "gap_after": steps[i]["gap_after"],
                          "gap_after_trajectory": steps[i]["gap_after_trajectory"]}
@@ -418,7 +422,8 @@ class Diagnoser:
             nuisances.update(final.nuisances if final is not None else
                              weighted(ctx, ctx.residuals(ctx.base))[2])
         self.fits_, self.rounds_, self.vehicle_ = rounds[0], rounds, veh
-        ranking = tuple({"effect": f.name, "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
+        ranking = tuple({"effect": f.name, **({"law": f.cand.law} if f.cand is not None and f.cand.law else {}),
+                         "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
                          "parameters": f.parameters(), "clears_threshold": f.delta_bic > self.threshold,
                          "gap_after": f.gap_after, "named": f.named, "why": f.why,
                          "channels_moved": list(f.moved)} for f in rounds[0])

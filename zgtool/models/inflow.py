@@ -25,8 +25,7 @@ sqrt(C_T / 2), x = lambda_c / lambda_h:
 The pitch term follows from the static state: C_T0 = K (theta' - lambda_i(0, C_T0)). Negative
 thrust (reversed pitch) is the same rotor seen from the other side: the induced inflow is odd in
 (lambda_c, C_T), so the law holds for either sign of the thrust and of the speed. One parameter,
-sigma C_l_alpha (blade solidity times lift-curve slope, ~0.5 for a rotor of solidity 0.1); its
-hover slope, dT/dV_c at V_c = 0, is ``hover_slope_n_per_mps``.
+sigma C_l_alpha (blade solidity times lift-curve slope, ~0.5 for a rotor of solidity 0.1).
 """
 
 from __future__ import annotations
@@ -79,12 +78,3 @@ def momentum_thrust(static_n: float, climb_mps: float, density: float, area_m2: 
             lo = mid
     return 0.5 * (lo + hi) * scale
 
-
-def hover_slope_n_per_mps(solidity_lift_slope: float, hover_thrust_n: float, density: float, area_m2: float,
-                          tip_speed_mps: float) -> float:
-    """-dT/dV_c at V_c = 0 and thrust ``hover_thrust_n`` (N per rotor per m/s): (K/2) rho A Omega R /
-    (1 + K / (4 lambda_h)), the linearised law (differentiate C_T = K (theta' - lambda_c - lambda_i)
-    with d lambda_i = -d lambda_c / 2 + d C_T / (4 lambda_h) at hover)."""
-    k = 0.25 * solidity_lift_slope
-    lam_h = math.sqrt(0.5 * hover_thrust_n / (density * area_m2 * tip_speed_mps ** 2))
-    return 0.5 * k * density * area_m2 * tip_speed_mps / (1.0 + k / (4.0 * lam_h))
