@@ -54,6 +54,9 @@ from zgtool.dynamics.model import build_model
 
 #: Legendre terms of the thrust-curve correction (offset, slope, curvature over the commands flown).
 THRUST_CORRECTION_TERMS = 3
+#: Spacing and width of the thrust curve's uncertainty bumps (us): the stand fit's local kernel
+#: (``noise.thrust_uncertainty_n``), over which its errors are correlated.
+CURVE_BUMP_US = 40.0
 #: Channels that carry physical (force or sensor) evidence: the physical gap is taken over them.
 PHYSICAL_KINDS = ("acc", "sens", "rpm")
 
@@ -232,6 +235,38 @@ class Context:
         sig = self._rotor_thrust_sigma_n().sum(axis=1)
         full = sig * self._density_ratio() / self.plant.mass_kg
         return self.data.lowpass_decimate(full)[self.data.use]
+
+    def profile_thrust(self, acc_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised acc_z residual with the thrust-curve correction profiled out (ridge:
+        minimises sum r^2 + |c|^2 / f, f the independent fraction, so that the prior counts against
+        the effective samples), and the correction's coefficients."""
+        f = self.data.independent
+        bw = self.thrust_basis / self.sigma["acc_z"][:, None]
+        coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ acc_z)
+        return acc_z - bw @ coef, coef
+
+    def curve_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The thrust curve's uncertainty as a Gaussian process over command
+        (``zgtool.diagnosis.intervals``): Gaussian bumps one kernel width apart over the commands
+        flown, each scaled to the local uncertainty there (sum of bumps^2 ~ sqrt(pi) per unit
+        spacing, hence the 1/pi^(1/4)); returns each bump's change of the profiled acc_z residual
+        (n_used, M) and of the correction's prior rows (terms, M)."""
+        if not hasattr(self, "_curve_cols"):
+            d = self.data
+            pos = self._rotor_positions_used()
+            centers = np.arange(float(pos.min()), float(pos.max()) + CURVE_BUMP_US, CURVE_BUMP_US)
+            curve = self.vehicle.thrust_curve.curve
+            scale = thrust_uncertainty_n(centers, self._stand_points(), curve.rmse_n) / np.pi ** 0.25
+            ratio = self._density_ratio() / self.plant.mass_kg
+            cols, prior = [], []
+            for c, sc in zip(centers, scale):
+                bump = np.exp(-0.5 * ((pos - c) / CURVE_BUMP_US) ** 2).sum(axis=1)
+                col = -sc * self.data.lowpass_decimate(bump * ratio)[d.use] / self.sigma["acc_z"]
+                res, coef = self.profile_thrust(col)
+                cols.append(res)
+                prior.append(coef / np.sqrt(d.independent))
+            self._curve_cols = (np.column_stack(cols), np.column_stack(prior))
+        return self._curve_cols
 
     def _thrust_basis(self) -> np.ndarray:
         """(n_used, terms) vertical specific force of a unit coefficient of each correction term."""

@@ -97,6 +97,7 @@ class ReplayData:
     independent: float = 1.0              # independent samples per decimated sample (noise model)
     bridged_samples: int = 0              # missing samples bridged before filtering
     source: str = "<memory>"
+    wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)   # mean wind the flight flew in (stated)
     keep_full: np.ndarray | None = None      # (N,) 1 on the samples kept in the filter, 0 on those left out
     support_full: np.ndarray | None = None   # (N,) L(w): share of the filter's weight on kept samples
 
@@ -125,14 +126,16 @@ class ReplayData:
 
 
 def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10.0,
-            trim_s: float = 0.0, model_rate_hz: float = 50.0) -> ReplayData:
+            trim_s: float = 0.0, model_rate_hz: float = 50.0,
+            wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> ReplayData:
     """Filter, decimate and assemble the plant states of a log (see the module docstring).
 
     The model is evaluated on the raw states every ``model_rate_hz`` (its output has little
     content above the servo bandwidth, a few Hz), then interpolated back and filtered with the
     same Butterworth as the measurements. Nothing is trimmed but what the filter needs (the same
     filter runs on both sides of every comparison, so its start-up cancels); missing samples are
-    bridged first (``bridge_missing``)."""
+    bridged first (``bridge_missing``). ``wind_ned_mps``: the mean wind during the flight (measured
+    at the site; the log's velocities are over the ground, drag and inflow act on the air speed)."""
     log.require("diagnose", ACC + GYRO + QUAT + POS + VEL + SERVO_CMD)
     log, bridged, long_gaps = bridge_missing(log, MAX_BRIDGE_CYCLES / cutoff_hz)
     fs = log.rate_hz
@@ -185,7 +188,8 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
                       model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
-                      independent_fraction(sos, fs, fs / d_step), bridged, log.source, keep, support_full)
+                      independent_fraction(sos, fs, fs / d_step), bridged, log.source,
+                      tuple(float(w) for w in wind_ned_mps), keep, support_full)
     x[:, 13:17] = data.servo_pos_us if has_pos else full_servo_positions(data, vehicle)
     return data
 
@@ -313,26 +317,29 @@ def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | N
     pv, tt, qt = plant.packed
     mom = np.zeros(3) if inflow is None else np.array([inflow.solidity_lift_slope, inflow.area_m2,
                                                         inflow.tip_speed_mps])
-    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt, mom)
+    wind = np.asarray(data.wind_ned_mps, dtype=float)
+    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt, mom,
+                                                wind)
     dec = data.dec_in_model
     alpha_dec = data.lowpass_decimate_model(alpha) if angular else np.full((dec.size, 3), np.nan)
     return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
 
 
 @njit(cache=True)
-def _replay_loads_k(x, t, cd, pv, tt, qt, mom):
+def _replay_loads_k(x, t, cd, pv, tt, qt, mom, wind):
     """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
     specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
     seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power).
     ``mom`` (solidity x lift slope, disk area, tip speed; 0: off): each rotor's thrust replaced by
-    the momentum-theory thrust at the body's axial speed (no wind in a replay), forces and moments
-    corrected by the difference."""
+    the momentum-theory thrust at the body's axial air speed, forces and moments corrected by the
+    difference; ``wind`` the mean wind (NED), as the plant's input takes it."""
     n = x.shape[0]
     sf, alpha = np.empty((n, 3)), np.empty((n, 3))
     thrust, energy = np.empty(n), np.empty(n)
     r, fm, thrusts, torques = np.empty(9), np.empty(6), np.empty(4), np.empty(4)
     u = np.zeros(N_INPUT)
     u[8:12] = 1.0
+    u[13:16] = wind
     row = np.empty(x.shape[1])
     m, ixx, iyy, izz = pv[_P_MASS], pv[_P_IXX], pv[_P_IYY], pv[_P_IZZ]
     e = 0.0
@@ -343,8 +350,9 @@ def _replay_loads_k(x, t, cd, pv, tt, qt, mom):
         power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
         if mom[0] > 0.0:
             density = air_density_k(-row[2])
+            climb = r[2] * wind[0] + r[5] * wind[1] + r[8] * wind[2] - row[5]   # -(w - wind_z), body axes
             for i in range(4):
-                d_t = momentum_thrust(thrusts[i], -row[5], density, mom[1], mom[2], mom[0]) - thrusts[i]
+                d_t = momentum_thrust(thrusts[i], climb, density, mom[1], mom[2], mom[0]) - thrusts[i]
                 thrusts[i] += d_t
                 fm[2] -= d_t
                 fm[3] -= _SY[i] * pv[_P_AY] * d_t
@@ -409,6 +417,7 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
     pv, tt, qt = plant.packed
     u = np.zeros(N_INPUT)
     u[4:12] = (*[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0)
+    u[13:16] = data.wind_ned_mps
     for start in range(0, t.size - n_win, n_win):
         if not data.use_full[start:start + n_win + 1].all():
             continue

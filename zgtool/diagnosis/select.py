@@ -46,6 +46,7 @@ from scipy.optimize import least_squares
 
 from zgtool.diagnosis.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
                                         candidates_for, joint)
+from zgtool.diagnosis.intervals import parameter_variance
 from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
 
@@ -91,9 +92,7 @@ def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.n
     out = {n: r / ctx.sigma[n] for n, r in res.items() if kinds is None or n.split("_")[0] in kinds}
     coef = np.zeros(ctx.thrust_basis.shape[1])
     if "acc_z" in out:
-        bw = ctx.thrust_basis / ctx.sigma["acc_z"][:, None]
-        coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ out["acc_z"])
-        out["acc_z"] = out["acc_z"] - bw @ coef
+        out["acc_z"], coef = ctx.profile_thrust(out["acc_z"])
     skew = 0.0
     sens = [f"sens_{a}" for a in "xyz" if f"sens_{a}" in out]
     if sens:
@@ -134,6 +133,8 @@ class CandidateFit:
     nuisances: dict                 # profiled nuisances (thrust-curve correction, state skew)
     ambiguity: tuple[float, ...] = ()   # per parameter: half-width no fit can resolve (added to the interval)
     cand: Candidate | None = None       # the library's candidate fitted (without the effects found before it)
+    jac: np.ndarray | None = field(default=None, repr=False)   # d(weighted residual)/d(normalised parameter)
+    fun: np.ndarray | None = field(default=None, repr=False)   # weighted residual at the optimum
     delta_bic: float = 0.0
     gap_after: float | None = None
     named: bool = False
@@ -141,12 +142,17 @@ class CandidateFit:
 
     def parameters(self, nuisances: bool = False) -> dict:
         """Value, unit and 95 % interval (clipped to the physical bounds; the whole bound range
-        when the data do not constrain the parameter at all)."""
+        when the data do not constrain the parameter at all). A delay fitted with the command
+        skew: what the data fix is their sum, so the interval is centred there and spans the
+        skew's range (at most one sample either way, SPEC 4.1)."""
         out = {}
+        skew = next((float(v) for p, v in zip(self.params, self.theta) if p.name == SKEW), 0.0)
         for p, v, s, w in zip(self.params, self.theta, self.sigma, self.ambiguity or (0.0,) * len(self.params)):
             if (p.name == SKEW) != nuisances:
                 continue
-            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, v - Z95 * s - w), min(p.hi, v + Z95 * s + w))
+            centre = float(v) + (skew if w > 0.0 else 0.0)
+            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, centre - Z95 * s - w),
+                                                             min(p.hi, centre + Z95 * s + w))
             out[p.name] = {"value": float(v), "unit": p.unit, "interval": [float(a), float(b)],
                            "std": float(s) if np.isfinite(s) else None, "identified": bool(np.isfinite(s))}
         return out
@@ -184,20 +190,27 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     chi2 = chi2_eff(ctx, vec)
     k = sum(p.name != SKEW for p in cand.parameters)
     n_eff = ctx.data.independent * sum(r.size for r in res.values())
-    # Fisher information f J^T J (normalised units), inflated by the reduced chi^2 when the fit
-    # leaves more than the noise model allows (model-form error widens the interval, never narrows).
+    # Fisher information f J^T J (normalised units) inflated by the reduced chi^2 when the fit
+    # leaves more than the noise model allows, the residual-based sandwich, and the thrust curve's
+    # uncertainty propagated (zgtool.diagnosis.intervals): model-form error widens the interval.
     inflate = max(1.0, chi2 / max(n_eff - len(theta), 1.0))
-    cov = np.linalg.pinv(sol.jac.T @ sol.jac) / ctx.data.independent * inflate
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * span
+    n_time = int(ctx.data.use.sum())
+    bz, bp = ctx.curve_columns()
+    curve = np.zeros((vec.size, bz.shape[1]))
+    iz = list(res).index("acc_z")
+    curve[iz * n_time:(iz + 1) * n_time] = bz
+    curve[vec.size - bp.shape[0]:] = bp
+    var = parameter_variance(sol.jac, sol.fun, n_time, bp.shape[0], ctx.data.independent, inflate, curve)
+    sigma = np.sqrt(var) * span
     # A parameter the residual does not move at all (e.g. the vortex-ring loss in a flight that
     # never descends near v_h under thrust) is unidentified, not known exactly.
     col = np.linalg.norm(sol.jac, axis=0)
     sigma[col <= 1e-9 * max(float(col.max()), 1e-300)] = np.inf
     # A pure delay and the logger's command skew (at most one sample, SPEC 4.1) move the same
-    # channels the same way: the delay is known only to within that sample.
+    # channels the same way: the delay is known only to within that sample of their sum.
     ambiguity = tuple(ctx.dt_s if p.name == "delay_s" else 0.0 for p in cand.parameters)
     return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis,
-                        ambiguity)
+                        ambiguity, jac=sol.jac, fun=sol.fun)
 
 
 def best_law(fits: list[CandidateFit]) -> list[CandidateFit]:
@@ -311,20 +324,25 @@ class Diagnoser:
     """``Diagnoser(vehicle).fit(logs)``: name, fit and check the model's missing effect(s).
 
     Fitted on the first log; with more logs the gap before/after is measured on the second
-    (held out), with the parameters fixed. Effects are found in turn (module docstring)."""
+    (held out), with the parameters fixed. Effects are found in turn (module docstring).
+    ``wind_ned_mps``: the mean wind the logs were flown in, measured at the site (NED, m/s): drag
+    acts on the air speed, and in wind the lateral drag area becomes observable on a vertical
+    mission (in still air the lateral air speed stays well under 1 m/s)."""
 
     def __init__(self, vehicle, threshold_delta_bic: float = DETECTION_DELTA_BIC, candidates=None,
-                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS, gap_margin: float = GAP_MARGIN):
+                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS, gap_margin: float = GAP_MARGIN,
+                 wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)):
         self.vehicle = vehicle
         self.threshold = threshold_delta_bic
         self.names = None if candidates is None else tuple(c if isinstance(c, str) else c.name for c in candidates)
         self.cutoff_hz = cutoff_hz
         self.max_effects = max_effects
         self.gap_margin = gap_margin
+        self.wind_ned_mps = tuple(float(w) for w in wind_ned_mps)
 
     def context(self, log) -> tuple[Context, dict]:
         """The log prepared, its command skew fitted on the model as given (the first nuisance)."""
-        data = prepare(log, self.vehicle, cutoff_hz=self.cutoff_hz)
+        data = prepare(log, self.vehicle, cutoff_hz=self.cutoff_hz, wind_ned_mps=self.wind_ned_mps)
         first = Context(data, self.vehicle)
         skew = fit_candidate(first, _skew_only(first.dt_s))
         ctx = Context(data, self.vehicle, skew_s=float(skew.theta[0]))
@@ -461,9 +479,10 @@ def _split(params: dict, found) -> dict:
     return {c.name: {p.name: params[p.name] for p in c.parameters if p.name in params} for c, _ in found}
 
 
-def diagnose_paths(vehicle, paths, threshold_delta_bic: float = DETECTION_DELTA_BIC) -> DiagnoseResult:
+def diagnose_paths(vehicle, paths, threshold_delta_bic: float = DETECTION_DELTA_BIC,
+                   wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> DiagnoseResult:
     """Read the logs (CSV or ULog) and diagnose them: ``zgtool diagnose``'s library side."""
     from zgtool.io import read_log
 
     logs = [read_log(p) for p in paths]
-    return Diagnoser(vehicle, threshold_delta_bic).fit(logs).result_
+    return Diagnoser(vehicle, threshold_delta_bic, wind_ned_mps=wind_ned_mps).fit(logs).result_
