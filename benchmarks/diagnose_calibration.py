@@ -12,7 +12,9 @@ Each clean flight is zgtool's simulator flying the reference vehicle with:
   the navigation states lagged one sample);
 - a third of the flights without the servo read-back.
 Prints the false-alarm rate (effect named on a clean flight) with the largest BIC drop reached,
-then for each effect, at K magnitudes, whether it was named and the parameter's error.
+then for each effect, at K magnitudes, whether it was named, the parameter's error and whether its
+95 % interval holds the truth (the coverage the intervals are calibrated by); the lateral drag is
+flown in a 2 m/s mean wind (stated to diagnose), where it is observable on the vertical mission.
 """
 
 from __future__ import annotations
@@ -32,15 +34,16 @@ from zgtool.tuning.defaults import resolve_gains
 from zgtool.vehicle import load_vehicle
 from zgtool.vehicle.load import resolve_thrust_curve
 
-#: effect -> (parameter, magnitudes from small to moderate)
+#: row -> (effect, parameter, magnitudes from small to moderate, mean wind NED m/s)
 MAGNITUDES = {
-    "body_drag": ("drag_coefficient_factor", (1.05, 1.15, 1.4)),
-    "rotor_inflow": ("climb_slope_n_per_mps", (0.1, 0.3, 0.9)),
-    "accel_bias": ("bias_z_mps2", (0.01, 0.03, 0.1)),
-    "servo_lag": ("time_constant_s", (0.08, 0.09, 0.11)),
-    "actuator_delay": ("delay_s", (0.004, 0.01, 0.024)),
-    "servo_deadband": ("deadband_us", (7.0, 9.0, 14.0)),
-    "rotor_speed_droop": ("fraction_per_kj", (1e-4, 3e-4, 1e-3)),
+    "body_drag": ("body_drag", "drag_coefficient_factor", (1.05, 1.15, 1.4), (0.0, 0.0, 0.0)),
+    "lateral drag, wind": ("body_drag", "lateral_drag_factor", (1.2, 1.5, 1.8), (2.0, 0.0, 0.0)),
+    "rotor_inflow": ("rotor_inflow", "climb_slope_n_per_mps", (0.1, 0.3, 0.9), (0.0, 0.0, 0.0)),
+    "accel_bias": ("accel_bias", "bias_z_mps2", (0.01, 0.03, 0.1), (0.0, 0.0, 0.0)),
+    "servo_lag": ("servo_lag", "time_constant_s", (0.08, 0.09, 0.11), (0.0, 0.0, 0.0)),
+    "actuator_delay": ("actuator_delay", "delay_s", (0.004, 0.01, 0.024), (0.0, 0.0, 0.0)),
+    "servo_deadband": ("servo_deadband", "deadband_us", (7.0, 9.0, 14.0), (0.0, 0.0, 0.0)),
+    "rotor_speed_droop": ("rotor_speed_droop", "fraction_per_kj", (1e-4, 3e-4, 1e-3), (0.0, 0.0, 0.0)),
 }
 
 
@@ -80,9 +83,9 @@ def skewed(log: FlightLog, names, shift: int) -> FlightLog:
     return FlightLog(log.t_s, chans, log.mode, log.source, log.meta)
 
 
-def perturbed_flight(base, gains, effects, rng, folder):
+def perturbed_flight(base, gains, effects, rng, folder, wind_ned_mps=(0.0, 0.0, 0.0)):
     veh = noisy_vehicle(bootstrap_vehicle(base, rng, folder), float(np.exp(rng.uniform(np.log(0.1), np.log(3.0)))))
-    out = simulate_mission(dataclasses.replace(veh, effects=effects), gains, SimConfig(), rng)
+    out = simulate_mission(dataclasses.replace(veh, effects=effects), gains, SimConfig(wind_ned_mps=wind_ned_mps), rng)
     if out.exit_status != "completed":
         return None
     log = out.log
@@ -123,19 +126,27 @@ def main() -> None:
             print(f"false alarms: {len(alarms)}/{len(worst)} ({100.0 * len(alarms) / len(worst):.1f} %) {alarms}; "
                   f"largest BIC drop {max(worst):.1f}, median {np.median(worst):.1f} "
                   f"(threshold {DETECTION_DELTA_BIC:g})")
-        print(f"\n{'effect':18s} {'magnitude':>10s} {'named':18s} {'fit':>10s} {'error %':>8s}")
-        for name, (param, levels) in MAGNITUDES.items():
+        print(f"\n{'effect':18s} {'magnitude':>10s} {'named':18s} {'fit':>10s} {'error %':>8s} {'95 % interval':>24s}")
+        inside = []
+        for row, (name, param, levels, wind) in MAGNITUDES.items():
             for value in levels[len(levels) - args.levels:]:
-                log = perturbed_flight(base, gains, {name: {param: value}}, rng, folder)
+                log = perturbed_flight(base, gains, {name: {param: value}}, rng, folder, wind)
                 if log is None:
-                    print(f"{name:18s} {value:10.4g} mission did not complete; skipped")
+                    print(f"{row:18s} {value:10.4g} mission did not complete; skipped")
                     continue
-                r = Diagnoser(base).fit([log]).result_
-                p = r.parameters.get(param, {}).get("value") if r.effect == name else None
-                err = "-" if p is None else f"{100.0 * (p - value) / value:+.1f}"
-                fit = "-" if p is None else f"{p:.4g}"
-                print(f"{name:18s} {value:10.4g} {r.effect:18s} {fit:>10s} {err:>8s}", flush=True)
-                detections.append((name, value, r.effect == name))
+                r = Diagnoser(base, wind_ned_mps=wind).fit([log]).result_
+                got = r.parameters.get(param) if r.effect == name else None
+                err = "-" if got is None else f"{100.0 * (got['value'] - value) / value:+.1f}"
+                fit = "-" if got is None else f"{got['value']:.4g}"
+                held = "-"
+                if got is not None:
+                    lo, hi = got["interval"]
+                    inside.append(lo <= value <= hi)
+                    held = f"[{lo:.4g}, {hi:.4g}] " + ("holds" if inside[-1] else "MISSES")
+                print(f"{row:18s} {value:10.4g} {r.effect:18s} {fit:>10s} {err:>8s} {held:>24s}", flush=True)
+                detections.append((row, value, r.effect == name))
+        if inside:
+            print(f"intervals: {sum(inside)}/{len(inside)} of the named effects' 95 % intervals hold the truth")
     if args.figure is not None and worst:
         from zgtool.figures import save_figure
 

@@ -64,22 +64,25 @@ def _without_read_back(log):
 
 @pytest.fixture(scope="session")
 def fly(reference_vehicle):
-    """``fly(effects, seed, park_altitude_m=None, read_back=True)``: one simulated mission of the
-    reference vehicle with ``effects`` switched on (its hold parked lower when given), cached for
-    the session; returns (the vehicle as diagnose sees it, without the effects; the log)."""
+    """``fly(effects, seed, park_altitude_m=None, read_back=True, wind_ned_mps=None)``: one simulated
+    mission of the reference vehicle with ``effects`` switched on (its hold parked lower, or flown in
+    a mean wind, when given), cached for the session; returns (the vehicle as diagnose sees it,
+    without the effects; the log)."""
     from zgtool.sim.simulator import SimConfig, simulate_mission
     from zgtool.tuning.defaults import resolve_gains
 
     cache = {}
 
-    def _fly(effects: dict, seed: int, park_altitude_m: float | None = None, read_back: bool = True):
-        key = (json.dumps(effects, sort_keys=True), seed, park_altitude_m)
+    def _fly(effects: dict, seed: int, park_altitude_m: float | None = None, read_back: bool = True,
+             wind_ned_mps: tuple | None = None):
+        key = (json.dumps(effects, sort_keys=True), seed, park_altitude_m, wind_ned_mps)
         veh = reference_vehicle
         if park_altitude_m is not None:
             veh = dataclasses.replace(veh, mission=dataclasses.replace(veh.mission, park_altitude_m=park_altitude_m))
         if key not in cache:
+            config = SimConfig() if wind_ned_mps is None else SimConfig(wind_ned_mps=tuple(wind_ned_mps))
             out = simulate_mission(dataclasses.replace(veh, effects=effects), resolve_gains(reference_vehicle),
-                                   SimConfig(), np.random.default_rng(seed))
+                                   config, np.random.default_rng(seed))
             assert out.exit_status == "completed", out.exit_status
             cache[key] = out.log
         return veh, (cache[key] if read_back else _without_read_back(cache[key]))
@@ -89,7 +92,8 @@ def fly(reference_vehicle):
 
 @pytest.fixture(scope="session")
 def diagnosed(fly):
-    """``diagnosed(effects, seed, **fly_options)``: the DiagnoseResult of that flight, cached."""
+    """``diagnosed(effects, seed, **fly_options)``: the DiagnoseResult of that flight (diagnosed with
+    the wind it was flown in, as a test engineer states the site's measured wind), cached."""
     from zgtool.diagnosis.select import Diagnoser
 
     cache = {}
@@ -98,7 +102,8 @@ def diagnosed(fly):
         key = (json.dumps(effects, sort_keys=True), seed, json.dumps(options, sort_keys=True))
         if key not in cache:
             veh, log = fly(effects, seed, **options)
-            cache[key] = Diagnoser(veh).fit([log]).result_
+            wind = options.get("wind_ned_mps") or (0.0, 0.0, 0.0)
+            cache[key] = Diagnoser(veh, wind_ned_mps=wind).fit([log]).result_
         return cache[key]
 
     return _diagnosed

@@ -33,34 +33,29 @@ CASES = {
     "servo_deadband": ({"servo_deadband": {"deadband_us": 12.0}}, "deadband_us", 12.0, 0.1),
 }
 
-#: Foreign labels -> (parameter, plausible interval from the label). Factors, times and widths:
-#: the label within 10 % (a model-form error of the other simulator's servo or drag law of that
-#: size is what "moderate" flights leave); accelerometer bias within 0.01 m/s^2 per axis (1 mg:
-#: the noise model's accelerometer tolerance); rotor-speed droop: the label is a speed fraction
-#: lost per `energy_ref_j`, i.e. fraction_per_kj = value / (energy_ref_j / 1000), within 15 %;
-#: ground effect: Cheeseman & Bennett's strength 1 within a factor 2; rotor inflow: a climb
-#: slope between 0.1 and 2 times T_hover / v_hover of the reference rotor (22 N / 5.2 m/s), the
-#: range momentum theory with a blade lift slope allows (Leishman, Principles of Helicopter
-#: Aerodynamics, 2nd ed., sec. 3.3).
-FACTOR_TOLERANCE = 0.10
-
-
-def plausible(label: dict) -> dict[str, tuple[float, float]]:
+def labelled(label: dict) -> dict[str, float]:
+    """The true parameter values a foreign label states, in diagnose's parameters: factors on the
+    vehicle file's values (drag: the axial C_d; servo lag: the reference servo's 0.075 s), widths
+    and delays as given, the accelerometer bias per axis, and the rotor-speed droop as a fraction
+    lost per ``energy_ref_j`` (fraction_per_kj = value / (energy_ref_j / 1000))."""
     effect, value = label["effect"], float(label["value"])
     if effect == "accel_bias":
-        return {f"bias_{a}_mps2": (b - 0.01, b + 0.01) for a, b in zip("xyz", label["extra"]["bias"])}
+        return {f"bias_{a}_mps2": b for a, b in zip("xyz", label["extra"]["bias"])}
     if effect == "rotor_speed_droop":
-        per_kj = value / (label["extra"]["energy_ref_j"] / 1000.0)
-        return {"fraction_per_kj": (0.85 * per_kj, 1.15 * per_kj)}
-    if effect == "ground_effect":
-        return {"strength": (0.5, 2.0)}
-    if effect == "rotor_inflow":
-        return {"climb_slope_n_per_mps": (0.1 * 22.0 / 5.2, 2.0 * 22.0 / 5.2)}
-    param = {"body_drag": "drag_coefficient_factor", "servo_lag": None, "servo_deadband": "deadband_us",
-             "actuator_delay": "delay_s"}[effect]
-    if effect == "servo_lag":   # the label is a factor on the reference servo's time constant
-        return {"time_constant_s": (0.075 * value * (1 - FACTOR_TOLERANCE), 0.075 * value * (1 + FACTOR_TOLERANCE))}
-    return {param: (value * (1 - FACTOR_TOLERANCE), value * (1 + FACTOR_TOLERANCE))}
+        return {"fraction_per_kj": value / (label["extra"]["energy_ref_j"] / 1000.0)}
+    if effect == "servo_lag":
+        return {"time_constant_s": 0.075 * value}
+    name = {"body_drag": "drag_coefficient_factor", "servo_deadband": "deadband_us", "actuator_delay": "delay_s"}
+    return {name[effect]: value} if effect in name else {}
+
+
+#: Effects whose foreign label states no magnitude (``value`` 0): the physically possible range.
+#: Ground effect: Cheeseman & Bennett's strength 1 within a factor 2. Rotor inflow, momentum law:
+#: blade solidity 0.05-0.15 times a lift-curve slope of 0.9-1 x 2 pi (Leishman, Principles of
+#: Helicopter Aerodynamics, 2nd ed., ch. 3: solidity, C_l_alpha ~ 2 pi); linear law: a climb slope between 0.1 and 2
+#: times T_hover / v_hover of the reference rotor (22 N / 5.2 m/s).
+PHYSICAL = {"strength": (0.5, 2.0), "solidity_lift_slope": (0.05 * 0.9 * 2 * math.pi, 0.15 * 2 * math.pi),
+            "climb_slope_n_per_mps": (0.1 * 22.0 / 5.2, 2.0 * 22.0 / 5.2)}
 
 
 FOREIGN = [f"{i:02d}_{name}.csv" for i, name in enumerate(
@@ -70,7 +65,7 @@ FOREIGN = [f"{i:02d}_{name}.csv" for i, name in enumerate(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", FOREIGN)
-def test_foreign_flight_named_and_gap_halved(foreign, name):
+def test_foreign_flight_named_inside_its_interval_and_gap_halved(foreign, name):
     label, r = foreign(name)
     summary = (r.effect, r.stopped, [(row["effect"], round(row["delta_bic"], 1)) for row in r.ranking[:3]])
     assert r.effect == label["effect"], summary
@@ -78,15 +73,18 @@ def test_foreign_flight_named_and_gap_halved(foreign, name):
         assert r.parameters == {} and r.gap_after == r.gap_before
         assert "why" in r.stopped and r.stopped["effect"] in {row["effect"] for row in r.ranking}
         return
-    for param, (lo, hi) in plausible(label).items():
-        assert lo <= r.parameters[param]["value"] <= hi, (param, r.parameters[param], (lo, hi))
-    # halved, or (an effect seen only near the ground, where the flight spends a few seconds)
-    # brought down to the level the clean flights of the same simulator leave
-    clean = max(foreign(n)[1].gap_before for n in FOREIGN[:3])
-    assert r.gap_after <= max(0.5 * r.gap_before, clean), (r.gap_before, r.gap_after, clean)
-    # the first effect found is the flight's; on 10_rotor_inflow the search goes on to add drag and
-    # lag, which absorb part of the difference between zgtool's inflow law (one slope, linear in
-    # climb) and the other simulator's: a limit of the effect library, not of the selection
+    truth = labelled(label)
+    for param, value in truth.items():     # the label inside the 95 % interval diagnose states
+        lo, hi = r.parameters[param]["interval"]
+        assert lo <= value <= hi, (param, r.parameters[param], value)
+    if not truth:                           # no magnitude in the label: physically possible
+        for param, (lo, hi) in PHYSICAL.items():
+            if param in r.parameters:
+                assert lo <= r.parameters[param]["value"] <= hi, (param, r.parameters[param])
+    assert r.gap_after <= 0.5 * r.gap_before, (r.gap_before, r.gap_after)
+    # the first effect found is the flight's; on 10_rotor_inflow the search goes on to add drag
+    # (factor ~0.7), which absorbs part of the difference between the momentum-theory inflow law and
+    # the other simulator's: a limit of the effect library, not of the selection
     assert r.effects[0]["effect"] == label["effect"]
 
 
@@ -97,8 +95,28 @@ def test_own_flight_names_the_hidden_effect(diagnosed, name):
     r = diagnosed(effects)
     assert r.effect == name, (r.stopped, [(row["effect"], round(row["delta_bic"], 1)) for row in r.ranking[:3]])
     assert abs(r.parameters[param]["value"] - truth) <= rel_tol * truth, r.parameters[param]
+    lo, hi = r.parameters[param]["interval"]
+    assert lo <= truth <= hi, r.parameters[param]
     assert r.gap_after <= 0.5 * r.gap_before, (r.gap_before, r.gap_after)
     assert r.ranking[0]["delta_bic"] > DETECTION_DELTA_BIC
+
+
+@pytest.mark.slow
+def test_both_drag_factors_named_in_wind(diagnosed):
+    """What a flight-test engineer does for the lateral drag: fly the same mission in a steady
+    2 m/s wind (stated to diagnose, measured at the site) so that the body sees a lateral air speed
+    all flight: 0.5 rho (1.8 x 0.12 m^2) (2 m/s)^2 / 9 kg = 0.06 m/s^2 of lateral specific force, six
+    times the accelerometer channel's floor. Both factors are named, each inside its interval and
+    within 5 % (the lateral one's interval, +-3.5 %, is what a 2 m/s wind buys)."""
+    truth = {"drag_coefficient_factor": 1.2, "lateral_drag_factor": 1.8}
+    r = diagnosed({"body_drag": truth}, wind_ned_mps=(2.0, 0.0, 0.0))
+    assert [e["effect"] for e in r.effects] == ["body_drag"], (r.stopped, r.ranking[:2])
+    for param, value in truth.items():
+        got = r.parameters[param]
+        assert got["interval"][0] <= value <= got["interval"][1] and abs(got["value"] - value) < 0.05 * value, got
+    assert r.gap_after <= 0.5 * r.gap_before, (r.gap_before, r.gap_after)
+    # the same wind flight without the effect: "none" when the wind is stated
+    assert diagnosed({}, 2, wind_ned_mps=(2.0, 0.0, 0.0)).effect == "none"
 
 
 @pytest.mark.slow
@@ -194,7 +212,21 @@ def test_ground_effect_in_a_low_hover(diagnosed):
     r = diagnosed({"ground_effect": {"strength": 1.0}}, park_altitude_m=0.6)
     assert r.effect == "ground_effect", r.ranking[:3]
     assert abs(r.parameters["strength"]["value"] - 1.0) < 0.2, r.parameters
+    lo, hi = r.parameters["strength"]["interval"]
+    assert lo <= 1.0 <= hi and r.gap_after <= 0.5 * r.gap_before, (r.parameters, r.gap_before, r.gap_after)
     assert diagnosed({}, 2, park_altitude_m=0.6).effect == "none"
+
+
+def test_lift_off_is_compared(fly, reference_vehicle):
+    """The replay keeps the lift-off, where ground effect is strongest ((R/4z)^2 = 20 % of thrust
+    at 0.1 m): samples in contact are left out of the filter itself, so the first sample compared
+    is within a few centimetres of the 0.05 m contact threshold, not a second of climb later."""
+    from zgtool.diagnosis.replay import MIN_HEIGHT_M, prepare
+
+    _, log = fly({}, 2)
+    data = prepare(log, reference_vehicle)
+    height = -data.x_full[data.index, 2][data.use]
+    assert MIN_HEIGHT_M < height[0] < MIN_HEIGHT_M + 0.1, height[:3]
 
 
 def test_missing_samples_are_bridged_and_counted(fly, reference_vehicle):
@@ -210,10 +242,11 @@ def test_missing_samples_are_bridged_and_counted(fly, reference_vehicle):
     data = prepare(holed, reference_vehicle)
     assert data.bridged_samples == 4
     ref = prepare(log, reference_vehicle)
-    # the used samples are the same, and the bridged signal differs from the intact one by less
-    # than the vertical accelerometer's noise after the low-pass
+    # the used samples are the same, and there the bridged signal differs from the intact one by
+    # less than the vertical accelerometer's noise after the low-pass
     assert np.array_equal(data.use, ref.use)
-    assert np.max(np.abs(data.acc_meas[:, 2] - ref.acc_meas[:, 2])) < 3 * ref.meas_sigma["acc_z"] + 0.01
+    diff = np.abs(data.acc_meas[:, 2] - ref.acc_meas[:, 2])[ref.use]
+    assert np.max(diff) < 3 * ref.meas_sigma["acc_z"] + 0.01
 
 
 def test_log_with_too_little_left_is_refused(fly, reference_vehicle):

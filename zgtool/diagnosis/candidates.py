@@ -3,12 +3,17 @@
 Every candidate is one SPEC section 5 effect with one to three parameters (named and in the
 units of ``zgtool.dynamics.effects.EFFECT_PARAMETERS``). Its prediction is computed with the
 plant's own formulas (``zgtool.dynamics.plant``, sources cited in ``zgtool.dynamics.effects``)
-by switching the effect on in the plant parameters, never by a second copy of the physics:
+by switching the effect on in the plant parameters, never by a second copy of the physics; the
+one law the plant does not have yet, momentum-theory inflow, is ``zgtool.models.inflow``:
 
-- rotor_inflow: thrust -= slope * V_climb per rotor (blade-element momentum theory, Leishman,
-  Principles of Helicopter Aerodynamics, 2nd ed., eqs. 3.52-3.60), plus the vortex-ring dip in
-  descent near v_h (Johnson, NASA TP-2005-213477). Signature: linear in climb speed with a sign
-  change between climb and descent -- unlike drag, which goes as w|w|.
+- rotor_inflow, offered with two laws and the one the data support better kept
+  (``select.best_law``): the plant's, thrust -= slope * V_climb per rotor plus the vortex-ring dip
+  in descent near v_h (Johnson, NASA TP-2005-213477) -- linear in climb speed, unlike drag, which
+  goes as w|w|; and blade-element momentum theory at the stand's pitch (one parameter, blade
+  solidity times lift slope; ``zgtool.models.inflow``): the loss grows with speed and thrust
+  through the induced velocity, 65 % of the thrust at 20 m/s of climb under full command where the
+  linear law's slope would have to double. A vehicle file carries the linear law closest to it
+  along the flight (``Context.plant_inflow``) until the plant has the momentum law.
 - ground_effect: T_IGE/T_OGE = 1 / (1 - k (R/4z)^2) (Cheeseman & Bennett, ARC R&M 3021): only
   within a few rotor radii of the ground.
 - body_drag: the axial drag coefficient and the lateral drag area, each times its own factor

@@ -10,7 +10,7 @@ the interval taken from the largest noise-type one plus the thrust curve's:
 2. Sandwich: (J^T J)^-1 S (J^T J)^-1 with S the heteroskedasticity and autocorrelation consistent
    estimate of the score's variance (Newey & West, Econometrica 55(3), 1987: Bartlett weights;
    the bandwidth by Andrews' AR(1) plug-in rule, Econometrica 59(3), 1991, eq. 6.4 and the
-   Bartlett constant 1.1447). The score of each time step sums the channels at that instant, so
+   Bartlett constant 1.1447), scaled to the fixed-b quantile (``fixed_b_factor``). The score of each time step sums the channels at that instant, so
    the misfit is weighed where the parameter draws its information, with its own correlation.
 3. Thrust curve: the stand fit's local uncertainty (``noise.thrust_uncertainty_n``) is not noise
    but one unknown curve shared by every sample at the same command; treated as a Gaussian
@@ -73,6 +73,15 @@ def hac_meat(g: np.ndarray, lags: int) -> np.ndarray:
     return s
 
 
+def fixed_b_factor(b: float) -> float:
+    """Variance factor that turns the normal 95 % quantile into the fixed-b one of the Bartlett
+    kernel at bandwidth share b = lags / n (Kiefer & Vogelsang, Econometric Theory 21(6), 2005:
+    cv = 1.96 + 2.9694 b + 0.4160 b^2 - 0.5324 b^3): a bandwidth that is a fair share of the
+    record leaves the HAC estimate itself uncertain, and the interval must allow for that."""
+    b = min(max(b, 0.0), 1.0)
+    return ((1.96 + 2.9694 * b + 0.4160 * b * b - 0.5324 * b ** 3) / 1.96) ** 2
+
+
 def parameter_variance(jac: np.ndarray, fun: np.ndarray, n_time: int, n_prior: int, independent: float,
                        inflate: float, curve: np.ndarray | None) -> np.ndarray:
     """Variance of each normalised parameter (module docstring): the larger of the Fisher and the
@@ -81,7 +90,8 @@ def parameter_variance(jac: np.ndarray, fun: np.ndarray, n_time: int, n_prior: i
     bread = np.linalg.pinv(jac.T @ jac)
     fisher = np.diag(bread) / independent * inflate
     g = time_scores(jac, fun, n_time, n_prior)
-    sandwich = np.diag(bread @ hac_meat(g, andrews_bandwidth(g)) @ bread)
+    lags = andrews_bandwidth(g)
+    sandwich = np.diag(bread @ hac_meat(g, lags) @ bread) * fixed_b_factor(lags / n_time)
     var = np.maximum(fisher, sandwich)
     if curve is not None:
         gain = bread @ (jac.T @ curve)

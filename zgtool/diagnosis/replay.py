@@ -12,10 +12,13 @@ specific force is compared with two measurements that see different things:
   acceleration, a = f + g (Titterton & Weston, Strapdown Inertial Navigation Technology, 2nd ed.,
   eq. 3.1), so f = dv/dt - g in a flat, non-rotating Earth frame (the seed's model).
 
-Every signal goes through the same zero-phase low-pass (Butterworth run forward and back;
-Gustafsson, "Determining the initial states in forward-backward filtering", IEEE TSP 44(4), 1996,
-for why the ends must be trimmed) before it is decimated, so both sides of each comparison see the
-same filter. The equation error of a correct model is then noise only; an effect shows as a
+Every signal goes through the same zero-phase low-pass (Butterworth run forward and back) before
+it is decimated, so both sides of each comparison see the same filter; samples the model cannot
+replay (ground contact, motors cut, long gaps, outside the log) are left out of the filter itself
+(normalized convolution, ``masked_lowpass``), so nothing is trimmed for the filter's sake and the
+lift-off, where ground effect is strongest, is compared up to a few centimetres off the ground.
+Drag and inflow act on the air speed: the mean wind the flight was flown in is an input (stated,
+as measured at the site). The equation error of a correct model is then noise only; an effect shows as a
 systematic residual with a signature (``zgtool.diagnosis.candidates``).
 """
 
@@ -34,6 +37,7 @@ from zgtool.dynamics.plant import (_P_AX, _P_AY, _P_IXX, _P_IYY, _P_IZZ, _P_MASS
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.diagnosis.lowpass import MIN_FILTER_SUPPORT, masked_lowpass
 from zgtool.diagnosis.missing import bridge_missing
 from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
                                     white_density)
@@ -51,17 +55,11 @@ EXCLUDED_MODES = ("terminate",)
 #: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2, 10-30 % of thrust in
 #: the first decimetres of the lift-off).
 MIN_HEIGHT_M = 0.05
-#: Left-out samples (contact, motors cut, long gaps, outside the log) are left out of the filter
-#: too, not only of the comparison: every signal is low-passed by normalized convolution,
-#: L(w x) / L(w) with w the kept-sample mask (Knutsson & Westin, "Normalized and differential
-#: convolution", IEEE CVPR 1993), so the contact load never leaks into the lift-off through the
-#: filter's memory. A sample is used when at least this share of the filter's weight L(w) falls
-#: on kept samples: at the edge of a stretch (a one-sided mean, half the weight) the measurement
-#: noise is sqrt(2) larger, which the noise model carries (``ReplayData.support``).
-MIN_FILTER_SUPPORT = 0.5
-#: Zero padding outside the log, in low-pass periods (1/cutoff): the 8th-order zero-phase
-#: Butterworth's impulse response has decayed far below 1e-3 by then.
-PAD_CYCLES = 3.0
+#: ... and so are the samples of the rest a log starts with, on the ground before the lift-off:
+#: a navigation estimate of height wanders a few centimetres about the ground (zgtool's own
+#: estimator +-5 cm over seconds, baro-aided ones more), as much as MIN_HEIGHT_M, but it does not
+#: move. At rest: low-passed speed below this (m/s; the filtered velocity noise is ~0.02 m/s).
+REST_SPEED_MPS = 0.1
 #: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
 #: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
 MIN_USED_SAMPLES = 50
@@ -173,7 +171,8 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
     keep = ((t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
-            & (height > MIN_HEIGHT_M)).astype(float)
+            & (height > MIN_HEIGHT_M) & (np.arange(t.size) >= initial_rest(signal.sosfiltfilt(sos, vel, axis=0))))
+    keep = keep.astype(float)
     support_full = masked_lowpass(sos, keep, keep, 1.0)
     use_full = (keep > 0.5) & (support_full >= MIN_FILTER_SUPPORT)
     use = use_full[index]
@@ -219,26 +218,10 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool,
     return out
 
 
-def masked_lowpass(sos: np.ndarray, x: np.ndarray, keep: np.ndarray, support) -> np.ndarray:
-    """Zero-phase low-pass of ``x`` (along axis 0) over the kept samples only: L(keep x) / support,
-    support = L(keep) (normalized convolution; ``MIN_FILTER_SUPPORT``), the log zero-padded at
-    both ends so that outside it counts as left out."""
-    x = np.asarray(x, dtype=float)
-    shape = (-1,) + (1,) * (x.ndim - 1)
-    pad = _pad_samples(sos)
-    z = np.zeros((pad,) + x.shape[1:])
-    y = signal.sosfiltfilt(sos, np.concatenate([z, keep.reshape(shape) * x, z]), axis=0,
-                           padtype=None)[pad:pad + x.shape[0]]
-    s = np.asarray(support, dtype=float)
-    return y / np.maximum(s, 1e-12).reshape(shape) if s.ndim else y / s
-
-
-def _pad_samples(sos: np.ndarray) -> int:
-    """``PAD_CYCLES`` periods of the low-pass's cut-off, in samples (the cut-off read off the
-    design: the -3 dB point of one pass)."""
-    w, h = signal.sosfreqz(sos, worN=4096)
-    cut = float(w[np.argmax(np.abs(h) < 1.0 / np.sqrt(2.0))]) / (2.0 * np.pi)   # cycles per sample
-    return int(np.ceil(PAD_CYCLES / max(cut, 1e-6)))
+def initial_rest(vel_ned_mps: np.ndarray) -> int:
+    """Samples of the rest the log starts with (``REST_SPEED_MPS``): 0 when it starts moving."""
+    moving = np.linalg.norm(vel_ned_mps, axis=1) >= REST_SPEED_MPS
+    return int(np.argmax(moving)) if moving.any() else moving.size
 
 
 def _plant_states(log: FlightLog, q, rot, vel, gyro) -> np.ndarray:

@@ -28,6 +28,11 @@ Several effects are found in turn (forward stepwise selection; Burnham & Anderso
 its limits): the winner is added to the model, the remaining candidates are refitted jointly
 with it (``candidates.joint``), at most ``MAX_EFFECTS`` times.
 
+Each parameter's 95 % interval allows for model-form error (``zgtool.diagnosis.intervals``): the
+larger of the Fisher variance (inflated by the flight-wide misfit) and a Newey-West sandwich of
+the residual, plus the thrust curve's uncertainty propagated as a Gaussian process over command;
+calibrated as coverage on perturbed flights (benchmarks/diagnose_calibration.py).
+
 The trajectory gap is also shown: short open-loop simulations re-initialised from the logged
 state (``zgtool.diagnosis.replay.trajectory_replay``), RMS of the NED velocity error at the window
 ends (m/s), with the model before and after the found effects.
