@@ -189,6 +189,20 @@ def test_one_sample_skew_is_a_nuisance_not_an_effect(fly, names, shift):
 
 
 @pytest.mark.slow
+def test_delay_interval_allows_for_the_command_skew(fly):
+    """A two-sample (8 ms) delay logged with the read-back one sample early shows as one sample of
+    delay, which the fit may split between the delay and the skew nuisance (up to one sample either
+    way, SPEC 4.1): the interval is centred on their sum and spans the skew's range, so it holds the
+    true 8 ms whichever way the split went."""
+    veh, log = fly({"actuator_delay": {"delay_s": 0.008}}, 1)
+    names = tuple(f"servo_pos_us_{i}" for i in range(1, 5))
+    r = Diagnoser(veh).fit([_shifted(log, names, -1)]).result_
+    row = next(row for row in r.ranking if row["effect"] == "actuator_delay")
+    lo, hi = row["parameters"]["delay_s"]["interval"]
+    assert lo <= 0.008 <= hi, row["parameters"]
+
+
+@pytest.mark.slow
 def test_servo_effect_without_read_back_positions(diagnosed):
     """Without servo_pos_us_* the commands go through the servo model into the forces."""
     r = diagnosed(CASES["servo_lag"][0], read_back=False)

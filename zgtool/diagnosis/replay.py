@@ -55,11 +55,15 @@ EXCLUDED_MODES = ("terminate",)
 #: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2, 10-30 % of thrust in
 #: the first decimetres of the lift-off).
 MIN_HEIGHT_M = 0.05
-#: ... and so are the samples of the rest a log starts with, on the ground before the lift-off:
-#: a navigation estimate of height wanders a few centimetres about the ground (zgtool's own
-#: estimator +-5 cm over seconds, baro-aided ones more), as much as MIN_HEIGHT_M, but it does not
-#: move. At rest: low-passed speed below this (m/s; the filtered velocity noise is ~0.02 m/s).
+#: ... and so are the samples on the ground a log starts with: a navigation estimate of height
+#: wanders a few centimetres about the ground (zgtool's own estimator +-5 cm over seconds,
+#: baro-aided ones more), as much as MIN_HEIGHT_M, but the vehicle does not move. The log starts
+#: at rest while the low-passed speed is below REST_SPEED_MPS (the filtered velocity noise is
+#: ~0.02 m/s); the zero-phase filter's speed rises a little before the lift-off, so contact lasts
+#: until the height is MIN_HEIGHT_M above the ground as estimated over the rest's last
+#: GROUND_WINDOW_S (the estimate's wander is slow: seconds).
 REST_SPEED_MPS = 0.1
+GROUND_WINDOW_S = 0.5
 #: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
 #: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
 MIN_USED_SAMPLES = 50
@@ -171,7 +175,8 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
     keep = ((t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
-            & (height > MIN_HEIGHT_M) & (np.arange(t.size) >= initial_rest(signal.sosfiltfilt(sos, vel, axis=0))))
+            & (height > MIN_HEIGHT_M)
+            & (np.arange(t.size) >= initial_contact(height, signal.sosfiltfilt(sos, vel, axis=0), fs)))
     keep = keep.astype(float)
     support_full = masked_lowpass(sos, keep, keep, 1.0)
     use_full = (keep > 0.5) & (support_full >= MIN_FILTER_SUPPORT)
@@ -218,10 +223,16 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool,
     return out
 
 
-def initial_rest(vel_ned_mps: np.ndarray) -> int:
-    """Samples of the rest the log starts with (``REST_SPEED_MPS``): 0 when it starts moving."""
+def initial_contact(height_m: np.ndarray, vel_ned_mps: np.ndarray, rate_hz: float) -> int:
+    """Samples on the ground the log starts with (``REST_SPEED_MPS``, ``GROUND_WINDOW_S``): 0 when
+    it starts moving."""
     moving = np.linalg.norm(vel_ned_mps, axis=1) >= REST_SPEED_MPS
-    return int(np.argmax(moving)) if moving.any() else moving.size
+    rest = int(np.argmax(moving)) if moving.any() else moving.size
+    if rest == 0 or rest == moving.size:
+        return rest
+    ground = float(np.median(height_m[max(0, rest - int(GROUND_WINDOW_S * rate_hz)):rest]))
+    up = height_m[rest:] > ground + MIN_HEIGHT_M
+    return rest + (int(np.argmax(up)) if up.any() else up.size)
 
 
 def _plant_states(log: FlightLog, q, rot, vel, gyro) -> np.ndarray:
