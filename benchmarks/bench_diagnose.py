@@ -29,7 +29,7 @@ EFFECTS = {
     "body_drag": ("drag_coefficient_factor", 1.6),
     "rotor_inflow": ("climb_slope_n_per_mps", 0.6),
     "accel_bias": ("bias_z_mps2", 0.25),
-    "servo_lag": ("time_constant_s", 0.11),
+    "servo_lag": ("time_constant_s", 0.10),
     "actuator_delay": ("delay_s", 0.024),
     "servo_deadband": ("deadband_us", 12.0),
     "rotor_speed_droop": ("fraction_per_kj", 5e-4),
@@ -39,7 +39,7 @@ EFFECTS = {
 
 PAIRS = (
     {"body_drag": {"drag_coefficient_factor": 1.6}, "accel_bias": {"bias_z_mps2": 0.25}},
-    {"rotor_inflow": {"climb_slope_n_per_mps": 0.6}, "servo_lag": {"time_constant_s": 0.11}},
+    {"rotor_inflow": {"climb_slope_n_per_mps": 0.6}, "servo_lag": {"time_constant_s": 0.10}},
 )
 
 

@@ -33,7 +33,7 @@ QUOTED = [
     ("zgtool report reports/mission", "0.000236"),
     ("zgtool report data/freefall", "0.614"),
     ("zgtool diagnose", "1.601"),
-    ("zgtool diagnose", "0.2482"),
+    ("zgtool diagnose", "0.249 [0.2389"),
 ]
 
 

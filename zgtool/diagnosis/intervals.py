@@ -20,9 +20,9 @@ the interval taken from the largest noise-type one plus the thrust curve's:
    the profiled residual (``Context.curve_columns``).
 
 Calibrated as coverage on zgtool's own flights with nuisances perturbed within their uncertainty
-(benchmarks/diagnose_calibration.py): with the Fisher variance alone 75 % of 81 parameters were
-inside their 95 % intervals (drag and inflow off by up to 11 sigma on a bootstrapped stand curve);
-with the three, 96 %.
+(benchmarks/diagnose_coverage.py, the calibration's perturbations): with the Fisher variance
+alone about 75 % of the parameters were inside their 95 % intervals (drag and inflow off by up
+to 11 sigma on a bootstrapped stand curve); with the three, 69 of 72 (95.8 %).
 """
 
 from __future__ import annotations
