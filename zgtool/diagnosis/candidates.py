@@ -3,12 +3,17 @@
 Every candidate is one SPEC section 5 effect with one to three parameters (named and in the
 units of ``zgtool.dynamics.effects.EFFECT_PARAMETERS``). Its prediction is computed with the
 plant's own formulas (``zgtool.dynamics.plant``, sources cited in ``zgtool.dynamics.effects``)
-by switching the effect on in the plant parameters, never by a second copy of the physics:
+by switching the effect on in the plant parameters, never by a second copy of the physics; the
+one law the plant does not have yet, momentum-theory inflow, is ``zgtool.models.inflow``:
 
-- rotor_inflow: thrust -= slope * V_climb per rotor (blade-element momentum theory, Leishman,
-  Principles of Helicopter Aerodynamics, 2nd ed., eqs. 3.52-3.60), plus the vortex-ring dip in
-  descent near v_h (Johnson, NASA TP-2005-213477). Signature: linear in climb speed with a sign
-  change between climb and descent -- unlike drag, which goes as w|w|.
+- rotor_inflow, offered with two laws and the one the data support better kept
+  (``select.best_law``): the plant's, thrust -= slope * V_climb per rotor plus the vortex-ring dip
+  in descent near v_h (Johnson, NASA TP-2005-213477) -- linear in climb speed, unlike drag, which
+  goes as w|w|; and blade-element momentum theory at the stand's pitch (one parameter, blade
+  solidity times lift slope; ``zgtool.models.inflow``): the loss grows with speed and thrust
+  through the induced velocity, 65 % of the thrust at 20 m/s of climb under full command where the
+  linear law's slope would have to double. A vehicle file carries the linear law closest to it
+  along the flight (``Context.plant_inflow``) until the plant has the momentum law.
 - ground_effect: T_IGE/T_OGE = 1 / (1 - k (R/4z)^2) (Cheeseman & Bennett, ARC R&M 3021): only
   within a few rotor radii of the ground.
 - body_drag: the axial drag coefficient and the lateral drag area, each times its own factor
@@ -47,12 +52,16 @@ from numpy.polynomial import legendre
 
 from zgtool.atmosphere import isa_density
 from zgtool.diagnosis.noise import MODEL_TOLERANCE, stand_residuals, thrust_uncertainty_n
-from zgtool.diagnosis.replay import ReplayData, full_servo_positions, model_output, servo_defaults, vehicle_plant
+from zgtool.diagnosis.replay import (MomentumInflow, ReplayData, full_servo_positions, model_output, servo_defaults,
+                                     vehicle_plant)
 from zgtool.dynamics.effects import EFFECT_PARAMETERS
 from zgtool.dynamics.model import build_model
 
 #: Legendre terms of the thrust-curve correction (offset, slope, curvature over the commands flown).
 THRUST_CORRECTION_TERMS = 3
+#: Spacing and width of the thrust curve's uncertainty bumps (us): the stand fit's local kernel
+#: (``noise.thrust_uncertainty_n``), over which its errors are correlated.
+CURVE_BUMP_US = 40.0
 #: Channels that carry physical (force or sensor) evidence: the physical gap is taken over them.
 PHYSICAL_KINDS = ("acc", "sens", "rpm")
 
@@ -70,6 +79,7 @@ class Parameter:
 
 
 EFFECT_PARAMETERS_UNITS = {p: spec[1] for params in EFFECT_PARAMETERS.values() for p, spec in params.items()}
+EFFECT_PARAMETERS_UNITS["solidity_lift_slope"] = "1"
 #: The nuisance parameter servo candidates are refitted with (not an effect parameter).
 SKEW = "command_skew_s"
 
@@ -132,17 +142,35 @@ class Context:
     def predict_spec(self, spec: dict, physical: bool = False) -> Prediction:
         """The model with some effects switched on: ``spec`` = {"plant": PlantParams fields,
         "servo": {"tau", "width", "delay", "skew"}, "bias": accelerometer offset (3,) on top of
-        the model's}. With read-back positions the forces use the measured positions (servo
-        effects show in the servo channel) unless ``physical``: then they use the modelled ones,
-        as a log without read-back does."""
+        the model's, "inflow": momentum-theory inflow's solidity x lift slope}. With read-back
+        positions the forces use the measured positions (servo effects show in the servo channel)
+        unless ``physical``: then they use the modelled ones, as a log without read-back does."""
         plant_fields, servo, bias = spec.get("plant", {}), spec.get("servo", {}), spec.get("bias")
+        inflow = spec.get("inflow")
         modelled = not self.data.positions_measured or physical
         pos = self.positions(servo)
-        if plant_fields or (modelled and (servo or physical)):
+        if plant_fields or inflow is not None or (modelled and (servo or physical)):
             plant = dataclasses.replace(self.plant, **plant_fields) if plant_fields else self.plant
-            out = model_output(self.data, plant, positions=pos[0] if modelled else None, angular=False)
+            mom = None if inflow is None else MomentumInflow.of(self.vehicle, inflow)
+            out = model_output(self.data, plant, positions=pos[0] if modelled else None, angular=False, inflow=mom)
             return self._prediction(out.specific_force, out.energy_j, plant, pos, bias)
         return self._prediction(self.base.acc - self.bias, self.base_energy, self.plant, pos, bias)
+
+    def plant_inflow(self, solidity_lift_slope: float) -> dict:
+        """The simulator's rotor_inflow law (thrust -= slope x climb speed x density ratio, per
+        rotor; no vortex-ring dip) closest to the momentum-theory law along this flight: the slope
+        fitted by least squares to the momentum law's change of total thrust on the used samples.
+        What a vehicle file can carry until the plant has the momentum law."""
+        d, pos = self.data, self.base_servo
+        out = [model_output(d, self.plant, positions=pos, angular=False, inflow=mom).thrust_n
+               for mom in (None, MomentumInflow.of(self.vehicle, solidity_lift_slope))]
+        rows = d.model_index[d.dec_in_model]
+        x = d.x_full[rows]
+        basis = -4.0 * (-x[:, 5]) * isa_density(-x[:, 2]) / self.plant.stand_density
+        u = d.use
+        den = float(basis[u] @ basis[u])
+        slope = float(basis[u] @ (out[1] - out[0])[u]) / den if den > 0 else 0.0
+        return {"climb_slope_n_per_mps": slope, "vortex_ring_loss": 0.0}
 
     # --- channels and their noise -------------------------------------------------------------
     def residuals(self, pred: Prediction) -> dict[str, np.ndarray]:
@@ -162,21 +190,27 @@ class Context:
         return out
 
     def _noise_model(self) -> dict[str, np.ndarray]:
-        """sigma per channel and used sample: measurement noise (from the log's high band) and
-        model floor (stated tolerance; for the vertical force the thrust curve's local
-        uncertainty, summed over the rotors since they share one curve)."""
+        """sigma per channel and used sample: measurement noise (from the log's high band; larger
+        by 1/sqrt(support) where the filter's weight falls partly on left-out samples, as a
+        one-sided mean of half the samples has twice the variance) and model floor (stated
+        tolerance; for the vertical force the thrust curve's local uncertainty, summed over the
+        rotors since they share one curve)."""
         d, ms = self.data, self.data.meas_sigma
-        n = int(d.use.sum())
+        gain = 1.0 / np.sqrt(np.clip(d.support[d.use], 1e-3, 1.0))
         out = {}
+
+        def floor(meas: float, tol: float) -> np.ndarray:
+            return np.hypot(meas * gain, tol)
+
         for a in "xyz":
-            out[f"acc_{a}"] = np.full(n, np.hypot(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"]))
-            out[f"sens_{a}"] = np.full(n, np.hypot(ms[f"sens_{a}"], MODEL_TOLERANCE["sens"]))
+            out[f"acc_{a}"] = floor(ms[f"acc_{a}"], MODEL_TOLERANCE["acc"])
+            out[f"sens_{a}"] = floor(ms[f"sens_{a}"], MODEL_TOLERANCE["sens"])
         out["acc_z"] = np.sqrt(out["acc_z"] ** 2 + self._thrust_sigma_mps2() ** 2)
         for i in range(4):
             if f"servo_{i + 1}" in ms:
-                out[f"servo_{i + 1}"] = np.full(n, np.hypot(ms[f"servo_{i + 1}"], MODEL_TOLERANCE["servo"]))
+                out[f"servo_{i + 1}"] = floor(ms[f"servo_{i + 1}"], MODEL_TOLERANCE["servo"])
         if "rpm" in ms:
-            out["rpm"] = np.full(n, np.hypot(ms["rpm"], MODEL_TOLERANCE["rpm"]))
+            out["rpm"] = floor(ms["rpm"], MODEL_TOLERANCE["rpm"])
         return out
 
     def _stand_points(self):
@@ -207,6 +241,38 @@ class Context:
         full = sig * self._density_ratio() / self.plant.mass_kg
         return self.data.lowpass_decimate(full)[self.data.use]
 
+    def profile_thrust(self, acc_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised acc_z residual with the thrust-curve correction profiled out (ridge:
+        minimises sum r^2 + |c|^2 / f, f the independent fraction, so that the prior counts against
+        the effective samples), and the correction's coefficients."""
+        f = self.data.independent
+        bw = self.thrust_basis / self.sigma["acc_z"][:, None]
+        coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ acc_z)
+        return acc_z - bw @ coef, coef
+
+    def curve_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The thrust curve's uncertainty as a Gaussian process over command
+        (``zgtool.diagnosis.intervals``): Gaussian bumps one kernel width apart over the commands
+        flown, each scaled to the local uncertainty there (sum of bumps^2 ~ sqrt(pi) per unit
+        spacing, hence the 1/pi^(1/4)); returns each bump's change of the profiled acc_z residual
+        (n_used, M) and of the correction's prior rows (terms, M)."""
+        if not hasattr(self, "_curve_cols"):
+            d = self.data
+            pos = self._rotor_positions_used()
+            centers = np.arange(float(pos.min()), float(pos.max()) + CURVE_BUMP_US, CURVE_BUMP_US)
+            curve = self.vehicle.thrust_curve.curve
+            scale = thrust_uncertainty_n(centers, self._stand_points(), curve.rmse_n) / np.pi ** 0.25
+            ratio = self._density_ratio() / self.plant.mass_kg
+            cols, prior = [], []
+            for c, sc in zip(centers, scale):
+                bump = np.exp(-0.5 * ((pos - c) / CURVE_BUMP_US) ** 2).sum(axis=1)
+                col = -sc * self.data.lowpass_decimate(bump * ratio)[d.use] / self.sigma["acc_z"]
+                res, coef = self.profile_thrust(col)
+                cols.append(res)
+                prior.append(coef / np.sqrt(d.independent))
+            self._curve_cols = (np.column_stack(cols), np.column_stack(prior))
+        return self._curve_cols
+
     def _thrust_basis(self) -> np.ndarray:
         """(n_used, terms) vertical specific force of a unit coefficient of each correction term."""
         pos = self._rotor_positions_used()
@@ -233,6 +299,7 @@ class Candidate:
     #                           drag terms are (the plant adds them to the force; the energy drawn
     #                           depends on the rotor torque only), and so is the offset
     nuisances: int = 0        # trailing parameters that are nuisances, not the effect's
+    law: str = ""             # which law of the effect, when the library offers more than one
 
     def predict(self, ctx: Context, theta, physical: bool = False) -> Prediction:
         return ctx.predict_spec(self.spec(np.asarray(theta, dtype=float)), physical)
@@ -242,8 +309,12 @@ class Candidate:
         return self.parameters[:len(self.parameters) - self.nuisances]
 
 
-def _inflow(th) -> dict:
+def _inflow_linear(th) -> dict:
     return {"plant": {"inflow_slope_n_per_mps": float(th[0]), "vortex_ring_loss": float(th[1])}}
+
+
+def _inflow_momentum(th) -> dict:
+    return {"inflow": float(th[0])}
 
 
 def _ground(th) -> dict:
@@ -287,7 +358,9 @@ def candidates_for(dt_s: float) -> tuple["Candidate", ...]:
     skew = _skew(dt_s)
     return (
         Candidate("rotor_inflow", (Parameter("climb_slope_n_per_mps", 0.0, 20.0, (0.5, 3.0)),
-                                   Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow),
+                                   Parameter("vortex_ring_loss", 0.0, 0.9, (0.0,))), _inflow_linear, law="linear"),
+        Candidate("rotor_inflow", (Parameter("solidity_lift_slope", 0.0, 4.0, (0.05, 0.3, 1.0)),), _inflow_momentum,
+                  law="momentum"),
         Candidate("ground_effect", (Parameter("strength", 0.0, 5.0, (0.0, 1.0, 3.0)),), _ground),
         Candidate("body_drag", (Parameter("drag_coefficient_factor", 0.0, 6.0, (1.0,)),
                                 Parameter("lateral_drag_factor", 0.0, 6.0, (1.0,))), _drag, linear=True),
@@ -330,9 +403,11 @@ def joint(found, cand: Candidate) -> Candidate:
             one = c.spec(th[a:b])
             out["plant"].update(one.get("plant", {}))
             out["servo"].update(one.get("servo", {}))
+            if one.get("inflow") is not None:
+                out["inflow"] = one["inflow"]
             if one.get("bias") is not None:
                 out["bias"] = one["bias"] if out["bias"] is None else out["bias"] + one["bias"]
         return out
 
     return Candidate(cand.name, params + cand.parameters, spec, linear=all(c.linear for c in parts),
-                     nuisances=cand.nuisances)
+                     nuisances=cand.nuisances, law=cand.law)

@@ -12,10 +12,13 @@ specific force is compared with two measurements that see different things:
   acceleration, a = f + g (Titterton & Weston, Strapdown Inertial Navigation Technology, 2nd ed.,
   eq. 3.1), so f = dv/dt - g in a flat, non-rotating Earth frame (the seed's model).
 
-Every signal goes through the same zero-phase low-pass (Butterworth run forward and back;
-Gustafsson, "Determining the initial states in forward-backward filtering", IEEE TSP 44(4), 1996,
-for why the ends must be trimmed) before it is decimated, so both sides of each comparison see the
-same filter. The equation error of a correct model is then noise only; an effect shows as a
+Every signal goes through the same zero-phase low-pass (Butterworth run forward and back) before
+it is decimated, so both sides of each comparison see the same filter; samples the model cannot
+replay (ground contact, motors cut, long gaps, outside the log) are left out of the filter itself
+(normalized convolution, ``masked_lowpass``), so nothing is trimmed for the filter's sake and the
+lift-off, where ground effect is strongest, is compared up to a few centimetres off the ground.
+Drag and inflow act on the air speed: the mean wind the flight was flown in is an input (stated,
+as measured at the site). The equation error of a correct model is then noise only; an effect shows as a
 systematic residual with a signature (``zgtool.diagnosis.candidates``).
 """
 
@@ -24,19 +27,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import signal
 
 from zgtool.constants import G0
 from numba import njit
 
-from zgtool.dynamics.plant import _P_IXX, _P_IYY, _P_IZZ, _P_MASS, N_INPUT, PlantParams, _forces_k
+from zgtool.dynamics.plant import (_P_AX, _P_AY, _P_IXX, _P_IYY, _P_IZZ, _P_MASS, _SX, _SY, N_INPUT, PlantParams,
+                                   _forces_k, air_density_k)
 from zgtool.dynamics.quaternion import rotation_matrix
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import ACC, GYRO, POS, QUAT, ROTOR_RPM, SERVO_CMD, SERVO_POS, VEL, FlightLog
+from zgtool.diagnosis.lowpass import MIN_FILTER_SUPPORT, masked_lowpass
 from zgtool.diagnosis.missing import bridge_missing
 from zgtool.diagnosis.noise import (HF_BAND_START_CUTOFFS, filtered_variance, independent_fraction, noise_bandwidth_hz,
                                     white_density)
 from zgtool.dynamics.model import actuator_params, build_model
+from zgtool.models.inflow import momentum_thrust
 from zgtool.models.servo import simulate_servo
 from zgtool.report.assess import assess_log
 from zgtool.safety.fault_detector import ServoFaultDetector, noise_sigma_us
@@ -46,14 +52,18 @@ EXCLUDED_MODES = ("terminate",)
 #: Samples in ground CONTACT are left out: skids (low-passed height) closer to the ground than
 #: this (m). The plant's contact spring acts only below 0 m; 0.05 m is 2.5 sigma of the raw
 #: position noise (0.02 m), and far more of the low-passed one. Samples merely near the ground are
-#: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2).
+#: kept: that is where ground effect shows (its thrust gain goes as (R/4z)^2, 10-30 % of thrust in
+#: the first decimetres of the lift-off).
 MIN_HEIGHT_M = 0.05
-#: Samples this many low-pass periods (1/cutoff) from a left-out stretch are left out as well:
-#: the 8th-order zero-phase Butterworth's impulse response has decayed below 1 % by then.
-EDGE_MARGIN_CYCLES = 1.5
-#: The same for ground contact, longer: lift-off releases the contact load and starts a ~50 m/s^2
-#: climb step at once, and at 1.5 periods 1 % of that (0.5 m/s^2) is still 20 noise floors.
-CONTACT_MARGIN_CYCLES = 2.0
+#: ... and so are the samples on the ground a log starts with: a navigation estimate of height
+#: wanders a few centimetres about the ground (zgtool's own estimator +-5 cm over seconds,
+#: baro-aided ones more), as much as MIN_HEIGHT_M, but the vehicle does not move. The log starts
+#: at rest while the low-passed speed is below REST_SPEED_MPS (the filtered velocity noise is
+#: ~0.02 m/s); the zero-phase filter's speed rises a little before the lift-off, so contact lasts
+#: until the height is MIN_HEIGHT_M above the ground as estimated over the rest's last
+#: GROUND_WINDOW_S (the estimate's wander is slow: seconds).
+REST_SPEED_MPS = 0.1
+GROUND_WINDOW_S = 0.5
 #: Fewest used samples (decimated) a fit is attempted on: 5 s of the 10 Hz comparison rate, at
 #: ~0.4 independent samples each (2 Hz low-pass) some 20 independent samples for <= 3 parameters.
 MIN_USED_SAMPLES = 50
@@ -89,14 +99,23 @@ class ReplayData:
     independent: float = 1.0              # independent samples per decimated sample (noise model)
     bridged_samples: int = 0              # missing samples bridged before filtering
     source: str = "<memory>"
+    wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)   # mean wind the flight flew in (stated)
+    keep_full: np.ndarray | None = None      # (N,) 1 on the samples kept in the filter, 0 on those left out
+    support_full: np.ndarray | None = None   # (N,) L(w): share of the filter's weight on kept samples
 
     @property
     def positions_measured(self) -> bool:
         return self.servo_pos_us is not None
 
+    @property
+    def support(self) -> np.ndarray:
+        """(n,) share of the filter's weight on kept samples at each decimated sample."""
+        return self.support_full[self.index]
+
     def lowpass_decimate(self, full: np.ndarray) -> np.ndarray:
-        """Run a full-rate signal through the same low-pass and decimation as the log."""
-        return signal.sosfiltfilt(self.sos, full, axis=0)[self.index]
+        """Run a full-rate signal through the same low-pass (over the kept samples only,
+        ``masked_lowpass``) and decimation as the log."""
+        return masked_lowpass(self.sos, full, self.keep_full, self.support_full)[self.index]
 
     def lowpass_decimate_model(self, grid: np.ndarray) -> np.ndarray:
         """The same for a signal on the model grid (``model_index``): interpolated back to the
@@ -109,14 +128,16 @@ class ReplayData:
 
 
 def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10.0,
-            trim_s: float = 0.0, model_rate_hz: float = 50.0) -> ReplayData:
+            trim_s: float = 0.0, model_rate_hz: float = 50.0,
+            wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> ReplayData:
     """Filter, decimate and assemble the plant states of a log (see the module docstring).
 
     The model is evaluated on the raw states every ``model_rate_hz`` (its output has little
     content above the servo bandwidth, a few Hz), then interpolated back and filtered with the
     same Butterworth as the measurements. Nothing is trimmed but what the filter needs (the same
     filter runs on both sides of every comparison, so its start-up cancels); missing samples are
-    bridged first (``bridge_missing``)."""
+    bridged first (``bridge_missing``). ``wind_ned_mps``: the mean wind during the flight (measured
+    at the site; the log's velocities are over the ground, drag and inflow act on the air speed)."""
     log.require("diagnose", ACC + GYRO + QUAT + POS + VEL + SERVO_CMD)
     log, bridged, long_gaps = bridge_missing(log, MAX_BRIDGE_CYCLES / cutoff_hz)
     fs = log.rate_hz
@@ -143,7 +164,6 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     acc_ned = np.gradient(vel, t, axis=0)
     kin_full = np.einsum("nji,nj->ni", rot, acc_ned - g_ned)          # R^T (dv/dt - g)
     gyro = log.stack(GYRO)
-    alpha = np.gradient(signal.sosfiltfilt(sos, gyro, axis=0), t, axis=0)[index]
     has_pos = all(name in log for name in SERVO_POS)
     x = _plant_states(log, q, rot, vel, gyro)
     mode_full = np.asarray(log.mode, dtype=object) if log.mode is not None else np.full(t.size, "", dtype=object)
@@ -154,23 +174,26 @@ def prepare(log: FlightLog, vehicle, cutoff_hz: float = 2.0, rate_hz: float = 10
     # at well under a centimetre, and nothing else in the plant cares about centimetres.
     x[:, 2] = signal.sosfiltfilt(sos, x[:, 2])
     height = -x[:, 2]
-    use_full = (t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
-    # Keep away from left-out stretches by the filter's memory, or their (unmodelled) loads
-    # leak into the kept samples through the low-pass.
-    use_full = _erode(use_full, EDGE_MARGIN_CYCLES / cutoff_hz * fs)
-    use_full &= _erode(height > MIN_HEIGHT_M, CONTACT_MARGIN_CYCLES / cutoff_hz * fs)
+    keep = ((t >= t[0] + trim_s) & (t <= t[-1] - trim_s) & ~np.isin(mode_full, EXCLUDED_MODES) & ~long_gaps
+            & (height > MIN_HEIGHT_M)
+            & (np.arange(t.size) >= initial_contact(height, signal.sosfiltfilt(sos, vel, axis=0), fs)))
+    keep = keep.astype(float)
+    support_full = masked_lowpass(sos, keep, keep, 1.0)
+    use_full = (keep > 0.5) & (support_full >= MIN_FILTER_SUPPORT)
     use = use_full[index]
     if use.sum() < MIN_USED_SAMPLES:
         raise ZgtoolError(f"{log.source}: field 'pos_d_m': {int(use.sum())} airborne samples at {fs / d_step:.0f} Hz "
                           f"left to replay ({bridged} missing samples bridged); the fit needs {MIN_USED_SAMPLES}")
-    lp = lambda a: signal.sosfiltfilt(sos, a, axis=0)[index]  # noqa: E731
+    lp = lambda a: masked_lowpass(sos, a, keep, support_full)[index]  # noqa: E731
     has_rpm = all(name in log for name in ROTOR_RPM)
     rpm = log.stack(ROTOR_RPM).mean(axis=1) / vehicle.rotor.speed_rpm if has_rpm else None
+    alpha = np.gradient(masked_lowpass(sos, gyro, keep, support_full), t, axis=0)[index]
     sigma = measurement_noise(log, sos, cutoff_hz, rpm, has_pos, log.stack(ACC) - kin_full)
     data = ReplayData(t[index], x, lp(log.stack(ACC)), lp(kin_full), alpha, cd, mode_full[index], use, t,
                       log.stack(SERVO_CMD), log.stack(SERVO_POS) if has_pos else None, index, sos, use_full,
                       model_index, sos_model, index // m_step, None if rpm is None else lp(rpm), sigma,
-                      independent_fraction(sos, fs, fs / d_step), bridged, log.source)
+                      independent_fraction(sos, fs, fs / d_step), bridged, log.source,
+                      tuple(float(w) for w in wind_ned_mps), keep, support_full)
     x[:, 13:17] = data.servo_pos_us if has_pos else full_servo_positions(data, vehicle)
     return data
 
@@ -200,9 +223,16 @@ def measurement_noise(log: FlightLog, sos, cutoff_hz: float, rpm, has_pos: bool,
     return out
 
 
-def _erode(mask: np.ndarray, margin_samples: float) -> np.ndarray:
-    margin = int(round(margin_samples))
-    return ndimage.binary_erosion(mask, np.ones(2 * margin + 1, dtype=bool), border_value=0)
+def initial_contact(height_m: np.ndarray, vel_ned_mps: np.ndarray, rate_hz: float) -> int:
+    """Samples on the ground the log starts with (``REST_SPEED_MPS``, ``GROUND_WINDOW_S``): 0 when
+    it starts moving."""
+    moving = np.linalg.norm(vel_ned_mps, axis=1) >= REST_SPEED_MPS
+    rest = int(np.argmax(moving)) if moving.any() else moving.size
+    if rest == 0 or rest == moving.size:
+        return rest
+    ground = float(np.median(height_m[max(0, rest - int(GROUND_WINDOW_S * rate_hz)):rest]))
+    up = height_m[rest:] > ground + MIN_HEIGHT_M
+    return rest + (int(np.argmax(up)) if up.any() else up.size)
 
 
 def _plant_states(log: FlightLog, q, rot, vel, gyro) -> np.ndarray:
@@ -248,38 +278,62 @@ class ModelOutput:
     energy_j: np.ndarray         # (n,) shaft energy drawn (J)
 
 
+@dataclass(frozen=True)
+class MomentumInflow:
+    """Rotor inflow by blade-element momentum theory (``zgtool.models.inflow``), applied on top of
+    the plant's thrust: blade solidity times lift-curve slope, disk area, tip speed."""
+
+    solidity_lift_slope: float
+    area_m2: float
+    tip_speed_mps: float
+
+    @classmethod
+    def of(cls, vehicle, solidity_lift_slope: float) -> "MomentumInflow":
+        r = vehicle.rotor
+        return cls(float(solidity_lift_slope), r.disk_area_m2, r.speed_rpm * np.pi / 30.0 * r.diameter_m / 2.0)
+
+
 def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | None = None,
-                 angular: bool = True) -> ModelOutput:
+                 angular: bool = True, inflow: MomentumInflow | None = None) -> ModelOutput:
     """The plant's specific force and angular acceleration along the log (equation error's model side).
 
     Evaluated at the full log rate, then low-passed and decimated like the measurements (the
     thrust curve is non-linear: filtering the states first would bias the fast transients).
     Energy is integrated sample by sample with the model's own shaft power (forward Euler).
     ``positions`` (full rate, us) replace the servo positions of the log; ``angular`` False
-    leaves the angular acceleration out (NaN; diagnose compares forces only)."""
+    leaves the angular acceleration out (NaN; diagnose compares forces only); ``inflow`` replaces
+    each rotor's thrust by the momentum-theory thrust at its axial speed."""
     x = np.ascontiguousarray(data.x_full[data.model_index])
     if positions is not None:
         x = x.copy()
         x[:, 13:17] = positions[data.model_index]
     t, cd = data.full_t_s[data.model_index], data.drag_cd[data.model_index]
     pv, tt, qt = plant.packed
-    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt)
+    mom = np.zeros(3) if inflow is None else np.array([inflow.solidity_lift_slope, inflow.area_m2,
+                                                        inflow.tip_speed_mps])
+    wind = np.asarray(data.wind_ned_mps, dtype=float)
+    sf, alpha, thrust, energy = _replay_loads_k(x, np.ascontiguousarray(t), np.ascontiguousarray(cd), pv, tt, qt, mom,
+                                                wind)
     dec = data.dec_in_model
     alpha_dec = data.lowpass_decimate_model(alpha) if angular else np.full((dec.size, 3), np.nan)
     return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
 
 
 @njit(cache=True)
-def _replay_loads_k(x, t, cd, pv, tt, qt):
+def _replay_loads_k(x, t, cd, pv, tt, qt, mom, wind):
     """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
     specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
-    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power)."""
+    seed Eq. "angkin"), total thrust, and the shaft energy drawn (forward Euler of the power).
+    ``mom`` (solidity x lift slope, disk area, tip speed; 0: off): each rotor's thrust replaced by
+    the momentum-theory thrust at the body's axial air speed, forces and moments corrected by the
+    difference; ``wind`` the mean wind (NED), as the plant's input takes it."""
     n = x.shape[0]
     sf, alpha = np.empty((n, 3)), np.empty((n, 3))
     thrust, energy = np.empty(n), np.empty(n)
     r, fm, thrusts, torques = np.empty(9), np.empty(6), np.empty(4), np.empty(4)
     u = np.zeros(N_INPUT)
     u[8:12] = 1.0
+    u[13:16] = wind
     row = np.empty(x.shape[1])
     m, ixx, iyy, izz = pv[_P_MASS], pv[_P_IXX], pv[_P_IYY], pv[_P_IZZ]
     e = 0.0
@@ -288,6 +342,15 @@ def _replay_loads_k(x, t, cd, pv, tt, qt):
         row[17] = e
         u[12] = cd[k]
         power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
+        if mom[0] > 0.0:
+            density = air_density_k(-row[2])
+            climb = r[2] * wind[0] + r[5] * wind[1] + r[8] * wind[2] - row[5]   # -(w - wind_z), body axes
+            for i in range(4):
+                d_t = momentum_thrust(thrusts[i], climb, density, mom[1], mom[2], mom[0]) - thrusts[i]
+                thrusts[i] += d_t
+                fm[2] -= d_t
+                fm[3] -= _SY[i] * pv[_P_AY] * d_t
+                fm[4] += _SX[i] * pv[_P_AX] * d_t
         sf[k, 0], sf[k, 1], sf[k, 2] = fm[0] / m, fm[1] / m, fm[2] / m
         p, q, rr = row[10], row[11], row[12]
         alpha[k, 0] = q * rr * (iyy - izz) / ixx + fm[3] / ixx
@@ -348,6 +411,7 @@ def trajectory_replay(data: ReplayData, plant: PlantParams, vehicle, window_s: f
     pv, tt, qt = plant.packed
     u = np.zeros(N_INPUT)
     u[4:12] = (*[1.0 / tau] * 4, 1.0, 1.0, 1.0, 1.0)
+    u[13:16] = data.wind_ned_mps
     for start in range(0, t.size - n_win, n_win):
         if not data.use_full[start:start + n_win + 1].all():
             continue

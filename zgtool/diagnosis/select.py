@@ -28,6 +28,11 @@ Several effects are found in turn (forward stepwise selection; Burnham & Anderso
 its limits): the winner is added to the model, the remaining candidates are refitted jointly
 with it (``candidates.joint``), at most ``MAX_EFFECTS`` times.
 
+Each parameter's 95 % interval allows for model-form error (``zgtool.diagnosis.intervals``): the
+larger of the Fisher variance (inflated by the flight-wide misfit) and a Newey-West sandwich of
+the residual, plus the thrust curve's uncertainty propagated as a Gaussian process over command;
+calibrated as coverage on perturbed flights (benchmarks/diagnose_calibration.py).
+
 The trajectory gap is also shown: short open-loop simulations re-initialised from the logged
 state (``zgtool.diagnosis.replay.trajectory_replay``), RMS of the NED velocity error at the window
 ends (m/s), with the model before and after the found effects.
@@ -46,6 +51,7 @@ from scipy.optimize import least_squares
 
 from zgtool.diagnosis.candidates import (PHYSICAL_KINDS, SKEW, Candidate, Context, Parameter, Prediction,
                                         candidates_for, joint)
+from zgtool.diagnosis.intervals import parameter_variance
 from zgtool.diagnosis.replay import WINDOW_S, prepare, trajectory_replay, vehicle_plant
 from zgtool.errors import ZgtoolError
 
@@ -91,9 +97,7 @@ def weighted(ctx: Context, res: dict[str, np.ndarray], kinds=None) -> tuple[np.n
     out = {n: r / ctx.sigma[n] for n, r in res.items() if kinds is None or n.split("_")[0] in kinds}
     coef = np.zeros(ctx.thrust_basis.shape[1])
     if "acc_z" in out:
-        bw = ctx.thrust_basis / ctx.sigma["acc_z"][:, None]
-        coef = np.linalg.solve(bw.T @ bw + np.eye(bw.shape[1]) / f, bw.T @ out["acc_z"])
-        out["acc_z"] = out["acc_z"] - bw @ coef
+        out["acc_z"], coef = ctx.profile_thrust(out["acc_z"])
     skew = 0.0
     sens = [f"sens_{a}" for a in "xyz" if f"sens_{a}" in out]
     if sens:
@@ -133,6 +137,9 @@ class CandidateFit:
     moved: tuple[str, ...]          # channels the candidate can move
     nuisances: dict                 # profiled nuisances (thrust-curve correction, state skew)
     ambiguity: tuple[float, ...] = ()   # per parameter: half-width no fit can resolve (added to the interval)
+    cand: Candidate | None = None       # the library's candidate fitted (without the effects found before it)
+    jac: np.ndarray | None = field(default=None, repr=False)   # d(weighted residual)/d(normalised parameter)
+    fun: np.ndarray | None = field(default=None, repr=False)   # weighted residual at the optimum
     delta_bic: float = 0.0
     gap_after: float | None = None
     named: bool = False
@@ -140,12 +147,17 @@ class CandidateFit:
 
     def parameters(self, nuisances: bool = False) -> dict:
         """Value, unit and 95 % interval (clipped to the physical bounds; the whole bound range
-        when the data do not constrain the parameter at all)."""
+        when the data do not constrain the parameter at all). A delay fitted with the command
+        skew: what the data fix is their sum, so the interval is centred there and spans the
+        skew's range (at most one sample either way, SPEC 4.1)."""
         out = {}
+        skew = next((float(v) for p, v in zip(self.params, self.theta) if p.name == SKEW), 0.0)
         for p, v, s, w in zip(self.params, self.theta, self.sigma, self.ambiguity or (0.0,) * len(self.params)):
             if (p.name == SKEW) != nuisances:
                 continue
-            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, v - Z95 * s - w), min(p.hi, v + Z95 * s + w))
+            centre = float(v) + (skew if w > 0.0 else 0.0)
+            a, b = (p.lo, p.hi) if not np.isfinite(s) else (max(p.lo, centre - Z95 * s - w),
+                                                             min(p.hi, centre + Z95 * s + w))
             out[p.name] = {"value": float(v), "unit": p.unit, "interval": [float(a), float(b)],
                            "std": float(s) if np.isfinite(s) else None, "identified": bool(np.isfinite(s))}
         return out
@@ -183,20 +195,36 @@ def fit_candidate(ctx: Context, cand: Candidate) -> CandidateFit:
     chi2 = chi2_eff(ctx, vec)
     k = sum(p.name != SKEW for p in cand.parameters)
     n_eff = ctx.data.independent * sum(r.size for r in res.values())
-    # Fisher information f J^T J (normalised units), inflated by the reduced chi^2 when the fit
-    # leaves more than the noise model allows (model-form error widens the interval, never narrows).
+    # Fisher information f J^T J (normalised units) inflated by the reduced chi^2 when the fit
+    # leaves more than the noise model allows, the residual-based sandwich, and the thrust curve's
+    # uncertainty propagated (zgtool.diagnosis.intervals): model-form error widens the interval.
     inflate = max(1.0, chi2 / max(n_eff - len(theta), 1.0))
-    cov = np.linalg.pinv(sol.jac.T @ sol.jac) / ctx.data.independent * inflate
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * span
+    n_time = int(ctx.data.use.sum())
+    bz, bp = ctx.curve_columns()
+    curve = np.zeros((vec.size, bz.shape[1]))
+    iz = list(res).index("acc_z")
+    curve[iz * n_time:(iz + 1) * n_time] = bz
+    curve[vec.size - bp.shape[0]:] = bp
+    var = parameter_variance(sol.jac, sol.fun, n_time, bp.shape[0], ctx.data.independent, inflate, curve)
+    sigma = np.sqrt(var) * span
     # A parameter the residual does not move at all (e.g. the vortex-ring loss in a flight that
     # never descends near v_h under thrust) is unidentified, not known exactly.
     col = np.linalg.norm(sol.jac, axis=0)
     sigma[col <= 1e-9 * max(float(col.max()), 1e-300)] = np.inf
     # A pure delay and the logger's command skew (at most one sample, SPEC 4.1) move the same
-    # channels the same way: the delay is known only to within that sample.
+    # channels the same way: the delay is known only to within that sample of their sum.
     ambiguity = tuple(ctx.dt_s if p.name == "delay_s" else 0.0 for p in cand.parameters)
     return CandidateFit(cand.name, theta, sigma, res, chi2, k, cand.parameters, _moved(ctx, cand, theta, res), nuis,
-                        ambiguity)
+                        ambiguity, jac=sol.jac, fun=sol.fun)
+
+
+def best_law(fits: list[CandidateFit]) -> list[CandidateFit]:
+    """One fit per effect, best drop first: of an effect offered with several laws (rotor_inflow:
+    linear in climb speed, or momentum theory), the law the data support best."""
+    kept = {}
+    for f in sorted(fits, key=lambda f: -f.delta_bic):
+        kept.setdefault(f.name, f)
+    return list(kept.values())
 
 
 def score(ctx: Context, fits: list[CandidateFit], base_chi2: float, base_k: int = 0) -> None:
@@ -264,6 +292,7 @@ def with_effect(vehicle, name: str, values: dict):
     parameters outright, except accel_bias, which is fitted on top of the model's bias."""
     effects = {k: dict(v) for k, v in vehicle.effects.items()}
     values = {k: v for k, v in values.items() if k != SKEW}
+
     if name == "accel_bias":
         old = effects.get(name, {})
         values = {k: float(old.get(k, 0.0)) + float(v) for k, v in values.items()}
@@ -300,20 +329,25 @@ class Diagnoser:
     """``Diagnoser(vehicle).fit(logs)``: name, fit and check the model's missing effect(s).
 
     Fitted on the first log; with more logs the gap before/after is measured on the second
-    (held out), with the parameters fixed. Effects are found in turn (module docstring)."""
+    (held out), with the parameters fixed. Effects are found in turn (module docstring).
+    ``wind_ned_mps``: the mean wind the logs were flown in, measured at the site (NED, m/s): drag
+    acts on the air speed, and in wind the lateral drag area becomes observable on a vertical
+    mission (in still air the lateral air speed stays well under 1 m/s)."""
 
     def __init__(self, vehicle, threshold_delta_bic: float = DETECTION_DELTA_BIC, candidates=None,
-                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS, gap_margin: float = GAP_MARGIN):
+                 cutoff_hz: float = 2.0, max_effects: int = MAX_EFFECTS, gap_margin: float = GAP_MARGIN,
+                 wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)):
         self.vehicle = vehicle
         self.threshold = threshold_delta_bic
         self.names = None if candidates is None else tuple(c if isinstance(c, str) else c.name for c in candidates)
         self.cutoff_hz = cutoff_hz
         self.max_effects = max_effects
         self.gap_margin = gap_margin
+        self.wind_ned_mps = tuple(float(w) for w in wind_ned_mps)
 
     def context(self, log) -> tuple[Context, dict]:
         """The log prepared, its command skew fitted on the model as given (the first nuisance)."""
-        data = prepare(log, self.vehicle, cutoff_hz=self.cutoff_hz)
+        data = prepare(log, self.vehicle, cutoff_hz=self.cutoff_hz, wind_ned_mps=self.wind_ned_mps)
         first = Context(data, self.vehicle)
         skew = fit_candidate(first, _skew_only(first.dt_s))
         ctx = Context(data, self.vehicle, skew_s=float(skew.theta[0]))
@@ -331,7 +365,7 @@ class Diagnoser:
             if f.delta_bic <= self.threshold:
                 f.why = f"BIC drop {f.delta_bic:.1f} does not clear {self.threshold:g}"
                 return None
-            cand = joint(found, next(c for c in self._library(ctx) if c.name == f.name))
+            cand = joint(found, f.cand)
             f.gap_after = physical_gap(ctx, cand.predict(ctx, f.theta, physical=True))
             removed = 1.0 - (f.gap_after / base_gap) ** 2 if base_gap > 0 else 0.0
             if removed >= self.gap_margin:
@@ -341,40 +375,48 @@ class Diagnoser:
                      f"needs {self.gap_margin:.0%}")
         return None
 
-    def _search(self, ctx: Context) -> tuple[list, list, dict]:
+    def _search(self, ctx: Context) -> tuple[list, list, list, dict]:
         """Effects in turn: each round refits the found ones together with every remaining
-        candidate (``candidates.joint``) and keeps the first that passes ``_judge``."""
-        found, rounds, k = [], [], 0
+        candidate (``candidates.joint``) and keeps the first that passes ``_judge``. Returns the
+        effects found, every round's fits, the fit named in each round (not always the round's best
+        drop: ``_judge`` may pass over it) and why the search stopped."""
+        found, rounds, winners, k = [], [], [], 0
         base_chi2 = chi2_eff(ctx, weighted(ctx, ctx.residuals(ctx.base))[0])
         base_gap = physical_gap(ctx, ctx.predict_spec({}, physical=True))
         while len(found) < self.max_effects:
             taken = {c.name for c, _ in found}
-            fits = [fit_candidate(ctx, joint(found, c)) for c in self._library(ctx) if c.name not in taken]
+            fits = []
+            for c in self._library(ctx):
+                if c.name not in taken:
+                    fits.append(dataclasses.replace(fit_candidate(ctx, joint(found, c)), cand=c))
             if not fits:
-                return found, rounds, {"reason": "no candidates left"}
+                return found, rounds, winners, {"reason": "no candidates left"}
             score(ctx, fits, base_chi2, k)
-            fits.sort(key=lambda f: -f.delta_bic)
+            fits = best_law(fits)
             rounds.append(fits)
             best = self._judge(ctx, found, fits, base_gap)
             if best is None:
-                return found, rounds, {"reason": "no remaining candidate both clears the threshold and shrinks the "
+                return found, rounds, winners, {"reason": "no remaining candidate both clears the threshold and shrinks the "
                                                  "physical gap", "effect": fits[0].name,
                                        "delta_bic": fits[0].delta_bic, "why": fits[0].why}
-            cand = next(c for c in self._library(ctx) if c.name == best.name)
-            found = _with_theta([c for c, _ in found] + [cand], best.theta)
+            winners.append(best)
+            found = _with_theta([c for c, _ in found] + [best.cand], best.theta)
             base_chi2, k, base_gap = best.chi2, best.k, best.gap_after
-        return found, rounds, {"reason": "cap", "max_effects": self.max_effects}
+        return found, rounds, winners, {"reason": "cap", "max_effects": self.max_effects}
 
-    def _steps(self, found, rounds, gap_ctx: Context) -> tuple[list, Prediction, object]:
+    def _steps(self, found, winners, gap_ctx: Context) -> tuple[list, Prediction, object]:
         """Per round: the gaps (physical force replay, trajectory replay) on the gap log with the
         effects found so far, as that round's joint fit has them; the last prediction and vehicle."""
         steps, pred, veh = [], gap_ctx.predict_spec({}, physical=True), self.vehicle
-        for i, fit in enumerate(r[0] for r in rounds[:len(found)]):
+        for i, fit in enumerate(winners):
             sub = _with_theta([c for c, _ in found[:i + 1]], fit.theta)
             pred = joint(sub[:-1], sub[-1][0]).predict(gap_ctx, fit.theta, physical=True)
             veh = self.vehicle
             for c, th in sub:
-                veh = with_effect(veh, c.name, {p.name: float(v) for p, v in zip(c.parameters, th) if p.name != SKEW})
+                values = {p.name: float(v) for p, v in zip(c.parameters, th) if p.name != SKEW}
+                if c.law == "momentum":   # the plant has the linear law only: its closest slope
+                    values = gap_ctx.plant_inflow(values["solidity_lift_slope"])
+                veh = with_effect(veh, c.name, values)
             steps.append({"step": i + 1, "effect": fit.name, "score": fit.delta_bic, "delta_bic": fit.delta_bic,
                           "parameters": _split(fit.parameters(), sub), "gap_after": physical_gap(gap_ctx, pred),
                           "gap_after_trajectory": trajectory_gap(gap_ctx.data, veh),
@@ -388,11 +430,11 @@ class Diagnoser:
         held_out = len(logs) > 1
         ctx, nuisances = self.context(logs[0])
         gap_ctx = self.context(logs[1])[0] if held_out else ctx
-        found, rounds, stopped = self._search(ctx)
-        steps, pred_after, veh = self._steps(found, rounds, gap_ctx)
-        final = rounds[len(found) - 1][0] if found else None
+        found, rounds, winners, stopped = self._search(ctx)
+        steps, pred_after, veh = self._steps(found, winners, gap_ctx)
+        final = winners[-1] if found else None
         # the effects as the last joint fit has them (every one refitted with all the others)
-        effects = tuple({"effect": c.name, "parameters": _split(final.parameters(), found)[c.name],
+        effects = tuple({"effect": c.name, **({"law": c.law} if c.law else {}), "parameters": _split(final.parameters(), found)[c.name],
                          "model_values": dict(veh.effects[c.name]), "found_at_step": i + 1,
                          "score": steps[i]["score"], "gap_after": steps[i]["gap_after"],
                          "gap_after_trajectory": steps[i]["gap_after_trajectory"]}
@@ -403,7 +445,8 @@ class Diagnoser:
             nuisances.update(final.nuisances if final is not None else
                              weighted(ctx, ctx.residuals(ctx.base))[2])
         self.fits_, self.rounds_, self.vehicle_ = rounds[0], rounds, veh
-        ranking = tuple({"effect": f.name, "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
+        ranking = tuple({"effect": f.name, **({"law": f.cand.law} if f.cand is not None and f.cand.law else {}),
+                         "score": f.delta_bic, "delta_bic": f.delta_bic, "chi2": f.chi2,
                          "parameters": f.parameters(), "clears_threshold": f.delta_bic > self.threshold,
                          "gap_after": f.gap_after, "named": f.named, "why": f.why,
                          "channels_moved": list(f.moved)} for f in rounds[0])
@@ -441,9 +484,10 @@ def _split(params: dict, found) -> dict:
     return {c.name: {p.name: params[p.name] for p in c.parameters if p.name in params} for c, _ in found}
 
 
-def diagnose_paths(vehicle, paths, threshold_delta_bic: float = DETECTION_DELTA_BIC) -> DiagnoseResult:
+def diagnose_paths(vehicle, paths, threshold_delta_bic: float = DETECTION_DELTA_BIC,
+                   wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> DiagnoseResult:
     """Read the logs (CSV or ULog) and diagnose them: ``zgtool diagnose``'s library side."""
     from zgtool.io import read_log
 
     logs = [read_log(p) for p in paths]
-    return Diagnoser(vehicle, threshold_delta_bic).fit(logs).result_
+    return Diagnoser(vehicle, threshold_delta_bic, wind_ned_mps=wind_ned_mps).fit(logs).result_
