@@ -341,3 +341,24 @@ def test_library_names_both_drag_factors():
 
     names = [p.name for p in candidate("body_drag").parameters]
     assert names == ["drag_coefficient_factor", "lateral_drag_factor"]
+
+
+@pytest.mark.slow
+def test_cli_wind_option_reaches_the_replay(tmp_path, fly):
+    """`--wind N,E,D` is the wind the replay's air-relative velocity uses: the clean 2 m/s wind
+    flight is "none" with it stated and accuses an effect without it (the lateral drag of a wind
+    the model does not know), as the library test above shows for the same flight."""
+    from zgtool.cli.main import app
+    from zgtool.io import write_log
+
+    log_path = tmp_path / "windy.csv"
+    write_log(fly({}, 2, wind_ned_mps=(2.0, 0.0, 0.0))[1], log_path)
+    effects = {}
+    for args in (["--wind", "2,0,0"], []):
+        out = tmp_path / f"d{len(args)}.json"
+        res = CliRunner().invoke(app, ["diagnose", str(log_path), "--json", str(out), *args])
+        assert res.exit_code == 0, res.output
+        effects[bool(args)] = json.loads(out.read_text())["effect"]
+    assert effects[True] == "none" and effects[False] != "none", effects
+    bad = CliRunner().invoke(app, ["diagnose", str(log_path), "--wind", "2,0"])
+    assert bad.exit_code == 2 and "three" in bad.output

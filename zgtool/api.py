@@ -272,7 +272,8 @@ def compare(logs: Sequence[str | Path], vehicle: VehicleLike = None, **options) 
 
 
 def diagnose(logs: FlightLog | str | Path | Sequence[FlightLog | str | Path], vehicle: VehicleLike = None, *,
-             threshold_delta_bic: float = DETECTION_DELTA_BIC) -> DiagnoseResult:
+             threshold_delta_bic: float = DETECTION_DELTA_BIC,
+             wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> DiagnoseResult:
     """Name, fit and check the effect the model is missing (``zgtool diagnose``).
 
     Parameters
@@ -283,6 +284,8 @@ def diagnose(logs: FlightLog | str | Path | Sequence[FlightLog | str | Path], ve
         The model the flights are compared with.
     threshold_delta_bic : float
         Information an effect must add to be named (default: calibrated).
+    wind_ned_mps : (N, E, D) m/s
+        The mean wind of the flight, as measured on the field (lateral drag needs it).
 
     Returns
     -------
@@ -290,4 +293,5 @@ def diagnose(logs: FlightLog | str | Path | Sequence[FlightLog | str | Path], ve
         ``.effect`` (a SPEC 5 name or ``"none"``), parameters, gap before/after, ranking.
     """
     items = [logs] if isinstance(logs, FlightLog | str | Path) else list(logs)
-    return Diagnoser(_vehicle(vehicle), threshold_delta_bic).fit([_log(x) for x in items]).result_
+    return Diagnoser(_vehicle(vehicle), threshold_delta_bic, wind_ned_mps=wind_ned_mps).fit(
+        [_log(x) for x in items]).result_

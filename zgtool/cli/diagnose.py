@@ -11,7 +11,7 @@ from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
 from zgtool.cli.guards import check_outputs, vehicle_inputs
-from zgtool.cli.options import bounded
+from zgtool.cli.options import bounded, vector3
 
 
 def register(app) -> None:
@@ -31,6 +31,10 @@ def diagnose_command(
                                                  help="Write a self-contained HTML report with figures.")] = None,
     threshold_bic: Annotated[Optional[float], typer.Option(
         "--threshold-bic", callback=bounded(0, 1e6), help="BIC drop (dimensionless) an effect must clear to be named (default: calibrated).")] = None,
+    wind: Annotated[Optional[str], typer.Option(
+        "--wind", metavar="N,E,D", callback=vector3(100.0, "m/s"),
+        help="Mean wind during the flight (m/s, NED), as measured on the field; the replay's "
+             "air-relative velocity uses it (lateral drag is observable only with it).")] = None,
 ) -> None:
     """Force replay (equation error) of the log against the model; nuisances first (command and
     state skew, thrust-curve correction within the stand fit's uncertainty), then every effect of
@@ -42,7 +46,8 @@ def diagnose_command(
     veh = load_vehicle_opt(vehicle)
     check_outputs([*logs, vehicle, *vehicle_inputs(veh)],
                   [("--json", json), ("--write-vehicle", write_vehicle), ("--html", html)])
-    result = diagnose_paths(veh, logs, DETECTION_DELTA_BIC if threshold_bic is None else threshold_bic)
+    result = diagnose_paths(veh, logs, DETECTION_DELTA_BIC if threshold_bic is None else threshold_bic,
+                            wind or (0.0, 0.0, 0.0))
     _print(result)
     write_json_opt(json, result.to_dict())
     if write_vehicle is not None:

@@ -92,3 +92,20 @@ def sweep_spec(hi_points: int, seconds_each: float) -> Callable:
             check_n(int(tail))
         return value
     return check
+
+
+def vector3(limit: float, unit: str) -> Callable:
+    """Three finite numbers ``A,B,C`` (e.g. a NED wind), each within +-limit, as a float tuple."""
+    def check(value):
+        if value is None:
+            return value
+        parts = str(value).split(",")
+        try:
+            out = tuple(float(p) for p in parts)
+        except ValueError:
+            raise typer.BadParameter(f"expected three numbers N,E,D in {unit}, got {value!r}") from None
+        if len(out) != 3 or not all(math.isfinite(v) and abs(v) <= limit for v in out):
+            raise typer.BadParameter(f"expected three finite numbers N,E,D in [-{limit:g}, {limit:g}] {unit}, "
+                                     f"got {value!r}")
+        return out
+    return check
