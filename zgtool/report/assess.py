@@ -152,7 +152,7 @@ def scored_accelerometer(log: FlightLog, vehicle) -> tuple[tuple[str, ...], floa
     """The channels the report scores and their sensor's noise density (m/s^2/rtHz): the payload
     accelerometer when the log carries it (SPEC 4.1: it is the sensor an experiment flies with),
     else the IMU's ``acc_*``. The density is None when the vehicle does not describe the sensor."""
-    if all(c in log for c in PAYLOAD_ACC) and np.isfinite(log.stack(PAYLOAD_ACC)).any():
+    if all(c in log for c in PAYLOAD_ACC) and any(np.isfinite(log[c]).any() for c in PAYLOAD_ACC):
         payload = getattr(vehicle, "payload_accelerometer", None)
         return PAYLOAD_ACC, None if payload is None else payload.accel_noise_density_mps2_rthz
     return ACC, vehicle.imu.accel_noise_density_mps2_rthz

@@ -165,12 +165,13 @@ def accelerometer_problem(t_s: np.ndarray, acc_mps2: np.ndarray, names=("x", "y"
 
 
 def _clipped_at(ch: np.ndarray) -> tuple[float, int] | None:
-    med = float(np.median(ch))
+    med = None
     for extreme in (float(np.max(ch)), float(np.min(ch))):
-        if abs(extreme - med) < CLIP_MIN_G * G0:
-            continue
         held = ch == extreme
         if np.count_nonzero(held) < CLIP_RUN:     # no run of CLIP_RUN samples: not clipped there
+            continue
+        med = float(np.median(ch)) if med is None else med      # a full pass: only when needed
+        if abs(extreme - med) < CLIP_MIN_G * G0:
             continue
         at = np.concatenate([[False], held, [False]]).astype(np.int8)
         edges = np.diff(at)
