@@ -10,7 +10,7 @@ from pathlib import Path
 
 from zgtool.control.gains import GainSet, gains_from_mapping, load_gains
 from zgtool.io.cache import cached_json, content_key
-from zgtool.tuning.zero_g import DESIGN_REVISION
+from zgtool.tuning.revision import DESIGN_REVISION
 from zgtool.version import __version__
 
 #: Tuned gains per vehicle, keyed by the vehicle's content (its numbers, file paths and fitted

@@ -50,7 +50,7 @@ FILTER_CANDIDATES_HZ = (2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0)
 #: Integral gains tried under the margin-limited largest one: ki_max / 2^j, j < this.
 KI_LADDER_STEPS = 5
 #: Bumped whenever the choice below changes, so gains cached by vehicle content are re-tuned.
-DESIGN_REVISION = "zero-g-2"
+from zgtool.tuning.revision import DESIGN_REVISION  # noqa: E402,F401  (re-exported)
 
 
 @dataclass(frozen=True)
