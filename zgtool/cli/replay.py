@@ -34,6 +34,13 @@ def replay_command(vehicle, log_path: Path, out_dir: Path, json_path: Path | Non
 PHASE_ABBREV = {"microgravity": "0-g", "countdown": "count", "braking": "brake", "manual": "man."}
 
 
+def _short(value: float) -> str:
+    """At most five characters: two significant digits, a power of ten below 0.01."""
+    if value != 0.0 and abs(value) < 0.01:
+        return f"{value:.0e}".replace("e-0", "e-")
+    return f"{value:.2g}"
+
+
 def _print(summary: dict, log_path: Path) -> None:
     # Whole flight: NRMSE, VAF and time in tolerance; per phase the NRMSE only, so the table
     # reads at 80 columns (the JSON has every figure per phase).
@@ -43,9 +50,9 @@ def _print(summary: dict, log_path: Path) -> None:
         table.add_column(col, justify="left" if col == "signal" else "right")
     for name, by_phase in summary["signals"].items():
         whole = by_phase.get("all")
-        head = ["-"] * 3 if whole is None else [f"{whole['nrmse']:.2g}", f"{whole['vaf_pct']:.1f}",
+        head = ["-"] * 3 if whole is None else [_short(whole["nrmse"]), f"{whole['vaf_pct']:.0f}",
                                                  f"{whole['time_in_tolerance']:.2f}"]
-        cells = ["-" if by_phase.get(p) is None else f"{by_phase[p]['nrmse']:.2g}" for p in phases]
+        cells = ["-" if by_phase.get(p) is None else _short(by_phase[p]["nrmse"]) for p in phases]
         table.add_row(name, *head, *cells)
     console.print(table)
     tr = summary["trajectory_replay"]
