@@ -11,7 +11,7 @@ import pytest
 
 from zgtool.dynamics.model import build_model
 from zgtool.flight.estimator import ZeroGModelEstimator
-from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, FlightComputer
+from zgtool.flight.flight_computer import FlightComputer
 from zgtool.report.microgravity import score_flight
 from zgtool.sim.actuators import ServoChain
 from zgtool.sim.budget import CONTRIBUTORS, run_budget, switched_off
@@ -52,17 +52,43 @@ def test_payload_sensor_leaves_the_imu_draws_unchanged(reference_vehicle, imu_on
         assert a.accel == b.accel and a.gyro == b.gyro and a.payload_accel is not None and b.payload_accel is None
 
 
-def test_zero_g_design_slows_the_loop_for_a_noisy_sensor(reference_vehicle, imu_only):
-    from zgtool.tuning.tune import tune
+def _design(vehicle, calm: bool):
+    import dataclasses as dc
 
-    payload, imu = tune(reference_vehicle).zero_g, tune(imu_only).zero_g
+    from zgtool.tuning import loops
+    from zgtool.tuning.linearize import operating_points
+    from zgtool.tuning.zero_g import Disturbances, design_zero_g
+
+    hover, _ = operating_points(vehicle)
+    period, tau = 1.0 / vehicle.imu.rate_hz, vehicle.servo.time_constant_s
+    act = loops.Actuator(tau, tau, 2.0 * math.pi * 8.0, period)
+    dist = Disturbances.for_vehicle(vehicle)
+    return design_zero_g(vehicle, hover.vertical_gain, act, loops.grid(period), 45.0, 6.0,
+                         dist=dc.replace(dist, gust_sigma_mps=0.0) if calm else dist)
+
+
+def test_zero_g_design_slows_the_loop_for_a_noisy_sensor_in_calm_air(reference_vehicle, imu_only):
+    payload, imu = _design(reference_vehicle, calm=True), _design(imu_only, calm=True)
     assert payload.sensor == "payload_accelerometer" and imu.sensor == "imu"
-    # 16x the noise density: the trade gives up integral gain (bandwidth) to pass less of it
+    # 16x the noise density: in calm air the trade gives up integral gain (bandwidth) to pass less of it
     assert imu.chosen.gains.ki < 0.5 * payload.chosen.gains.ki
-    # and the IMU's noise is its largest predicted term, the payload sensor's is not
     assert imu.chosen.sensor_g > max(imu.chosen.quantization_g, imu.chosen.feedforward_g)
-    assert payload.chosen.sensor_g < payload.chosen.feedforward_g
     assert payload.chosen.level_g == min(c.level_g for c in payload.candidates)
+
+
+def test_zero_g_design_meets_the_gusts_with_the_observer(reference_vehicle, imu_only):
+    # A calm day's 0.3 m/s gusts at the window's 19.6 m/s edge: the drag they change is the
+    # payload sensor's largest term, and the design that meets it is the fastest loop with the
+    # disturbance observer; the IMU's noise stays its largest term, but a loop slow enough to
+    # pass less of it (under the score's 5 Hz) would let the gusts through, so it is fast too.
+    payload, imu = _design(reference_vehicle, calm=False), _design(imu_only, calm=False)
+    assert payload.chosen.observer_hz > 0 and imu.chosen.observer_hz > 0
+    assert payload.chosen.gust_g > payload.chosen.sensor_g
+    assert imu.chosen.sensor_g > imu.chosen.gust_g
+    # the observer removes most of the gusts' term the PI alone leaves at the same gains
+    same = [c for c in payload.candidates if (c.lead_hz, c.filter_hz, c.gains) ==
+            (payload.chosen.lead_hz, payload.chosen.filter_hz, payload.chosen.gains) and c.observer_hz == 0.0]
+    assert payload.chosen.gust_g < 0.5 * same[0].gust_g
 
 
 def test_model_estimator_learns_the_model_errors(rng):
@@ -106,7 +132,8 @@ def test_each_budget_switch_removes_its_contributor(name, reference_vehicle):
         "servo_lag": chain.inv_tau == pytest.approx(1.0 / cfg.dt_s) and vehicle.servo.time_constant_s == cfg.dt_s,
         "drag_model_error": model.effects.drag_factor == 1.0
         and tr.airframe.drag_coefficient == vehicle.airframe.drag_coefficient,
-        "wind": cfg.wind_ned_mps == (0.0, 0.0, 0.0) and cfg.gust_sigma_mps == 0.0,
+        "mean_wind": cfg.wind_ned_mps == (0.0, 0.0, 0.0),
+        "gusts": cfg.gust_sigma_mps == 0.0,
         "integration_step": cfg.dt_s == pytest.approx(base.dt_s / 4.0),
     }
     assert removed[name]
@@ -177,16 +204,37 @@ def test_wind_estimator_inverts_the_lateral_drag():
 
 
 def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
+    from zgtool.flight.flight_computer import BRAKE_RESPONSE_S, drift_room_m, window_edge_mps
+
     fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
-    fc.wind.samples, fc.wind.wind_ne = 1000, (0.4, 0.0)
-    assert fc._drift_velocity() == (0.0, 0.0)          # inside the calm-air deadband
+    fc.wind.samples, fc.wind.wind_ne = 1000, (0.25, 0.0)
+    assert fc._drift_velocity((0.0, 0.0, -30.0), 35.0, 1.2) == (0.0, 0.0)    # inside the calm-air deadband
     fc.wind.wind_ne = (3.0, 4.0)
-    vn, ve = fc._drift_velocity()
-    plan, fence = reference_vehicle.mission, fc.geofence
-    coast_s = 2.0 * math.sqrt(2.0 * (plan.apex_m - plan.park_altitude_m) / 9.80665)
-    room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
-    assert math.hypot(vn, ve) * coast_s == pytest.approx(room_m, rel=1e-9)
+    climb, rho, pos = 35.0, 1.2, (0.3, 0.4, -30.0)       # 0.5 m downwind already
+    vn, ve = fc._drift_velocity(pos, climb, rho)
+    # drifting at the cap until the required window ends, from where it is, with the whole wind's
+    # lateral drag pushing, it reaches the cone's edge (less the margin) at the window's end altitude
+    t = (climb + window_edge_mps(reference_vehicle)) / 9.80665 + BRAKE_RESPONSE_S
+    push = 0.5 * (0.5 * rho * reference_vehicle.airframe.lateral_drag_area_m2 * 25.0 / fc.mass) * t * t
+    assert 0.5 + math.hypot(vn, ve) * t + push == pytest.approx(drift_room_m(reference_vehicle, fc.geofence), rel=1e-9)
     assert ve / vn == pytest.approx(4.0 / 3.0)          # along the wind
+
+
+def test_a_drift_that_would_leave_the_cone_brakes_once_the_window_is_over(reference_vehicle):
+    from zgtool.flight.flight_computer import Measurements, cone_room_m
+
+    fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
+    room = cone_room_m(fc.geofence, reference_vehicle.mission.park_altitude_m)
+
+    def leaves(pos_n, vel_n, climb, alt=90.0):
+        m = Measurements((0.0,) * 3, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0), (pos_n, 0.0, -alt), (vel_n, 0.0, -climb),
+                         (1500.0,) * 4)
+        return fc._drift_leaves_cone(m, alt, climb)
+
+    # free fall from 90 m at 25 m/s down to the park altitude takes 1.81 s
+    t = (math.sqrt(25.0 ** 2 + 2 * 9.80665 * 60.0) - 25.0) / 9.80665
+    assert leaves(room - 0.9 * t, 1.0, -25.0) and not leaves(room - 1.1 * t, 1.0, -25.0)
+    assert not leaves(room + 1.0, 1.0, -15.0)        # still inside the required window (19.6 m/s)
 
 
 @pytest.mark.slow

@@ -24,7 +24,7 @@ MAX_CUTOFF_HZ = 1e4
 
 #: The keys of the file `zgtool tune --json` writes (SPEC 5); those not read here are reports.
 _TOP_KEYS = ("roll", "pitch", "yaw", "vertical_accel", "derivative_cutoff_hz", "accel_filter_hz",
-             "servo_limit_hz", "operating_points", "coast_yaw_note", "spec", "zero_g_trade")
+             "servo_lead_hz", "observer_hz", "servo_limit_hz", "operating_points", "coast_yaw_note", "spec", "zero_g_trade")
 _AXIS_KEYS = ("rate", "angle", "phase_margin_deg", "gain_margin_db", "crossover_hz", "disk_margin",
               "rise_time_s", "overshoot_pct", "settling_time_s", "loops")
 _VERTICAL_KEYS = ("kp", "ki", "kd", "loop", "ramp_error_per_mps3_s")
@@ -67,6 +67,11 @@ class GainSet:
     #: derivative filter cutoff of the rate loops and the accelerometer filter of the 0-g loop
     derivative_cutoff_hz: float = 20.0
     accel_filter_hz: float = 5.0
+    #: filter of the servo-lag compensator's lead (zgtool.flight.inversion.ServoCompensator)
+    servo_lead_hz: float = 8.0
+    #: bandwidth of the 0-g loop's disturbance observer; 0: no observer
+    #: (zgtool.flight.controller.SpecificForceLoop)
+    observer_hz: float = 0.0
     source: str = field(default="built-in", compare=False)
 
     def to_dict(self) -> dict:
@@ -94,13 +99,14 @@ def _pid(source: str, where: str, obj, known=_PID_KEYS) -> Pid:
         raise ZgtoolError(f"{source}: field '{where}': {exc}") from None
 
 
-def _cutoff(source: str, doc: dict, key: str) -> dict:
+def _cutoff(source: str, doc: dict, key: str, zero_allowed: bool = False) -> dict:
     if key not in doc:
         return {}
     value = doc[key]
     if (isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value)
-            or not 0 < value <= MAX_CUTOFF_HZ):
-        raise ZgtoolError(f"{source}: field '{key}': must be a number in (0, {MAX_CUTOFF_HZ:g}] Hz, "
+            or not (0 <= value if zero_allowed else 0 < value) or value > MAX_CUTOFF_HZ):
+        low = "[0" if zero_allowed else "(0"
+        raise ZgtoolError(f"{source}: field '{key}': must be a number in {low}, {MAX_CUTOFF_HZ:g}] Hz, "
                           f"got {_shown(value)}")
     return {key: float(value)}
 
@@ -125,7 +131,8 @@ def gains_from_mapping(doc, source: str) -> GainSet:
     if "vertical_accel" not in doc:
         raise ZgtoolError(f"{source}: field 'vertical_accel': missing")
     vertical = _pid(source, "vertical_accel", doc["vertical_accel"], _VERTICAL_KEYS)
-    extra = {**_cutoff(source, doc, "derivative_cutoff_hz"), **_cutoff(source, doc, "accel_filter_hz")}
+    extra = {**_cutoff(source, doc, "derivative_cutoff_hz"), **_cutoff(source, doc, "accel_filter_hz"),
+             **_cutoff(source, doc, "servo_lead_hz"), **_cutoff(source, doc, "observer_hz", zero_allowed=True)}
     return GainSet(**axes, vertical_accel=vertical, source=source, **extra)
 
 

@@ -15,6 +15,11 @@ MAX_TILT_RAD = math.radians(12.0)
 MAX_RATE_RADPS = 2.0
 POS_KP_PER_S2 = 0.6          # lateral position -> acceleration (1/s^2)
 POS_KD_PER_S = 1.6           # lateral velocity -> acceleration (1/s)
+#: Lateral velocity gain of the boost's drift to the air mass (1/s): the wind estimate settles
+#: some 0.5 s into the ~1.5 s boost, and a time constant of 1/3 s reaches 85 % of the drift in
+#: the 0.6 s left (at POS_KD_PER_S a third); 4/s, nearer the angle loop's 4.4 rad/s crossover,
+#: overshot the target by half.
+DRIFT_KD_PER_S = 3.0
 ALT_KP_PER_S2 = 1.2
 ALT_KD_PER_S = 2.2
 ALT_KI_PER_S3 = 0.15
@@ -63,6 +68,17 @@ def lateral_acceleration(pos_sp_ne, pos_ne, vel_ne) -> tuple[float, float]:
     return an, ae
 
 
+def drift_acceleration(vel_ne, target_ne) -> tuple[float, float]:
+    """Lateral acceleration (m/s^2, N, E) that takes the ground velocity to ``target_ne`` (the
+    boost's drift with the air mass), limited as the position hold's."""
+    an = DRIFT_KD_PER_S * (target_ne[0] - vel_ne[0])
+    ae = DRIFT_KD_PER_S * (target_ne[1] - vel_ne[1])
+    norm = math.hypot(an, ae)
+    if norm > 3.0:
+        an, ae = an * 3.0 / norm, ae * 3.0 / norm
+    return an, ae
+
+
 class AltitudeHold:
     """Altitude PID with a climb-rate limit -> vertical acceleration command (m/s^2, up +)."""
 
@@ -84,33 +100,45 @@ class AltitudeHold:
 class SpecificForceLoop:
     """Microgravity phase (seed "Automation"): holds the filtered body-z specific force at 0.
 
-    Collective thrust = drag feed-forward + m (kp e + ki int e), e the first-order low-passed
-    accelerometer z reading (m/s^2, FRD, so positive e means the net force pushes down: more
-    thrust). The integrator starts from zero at the phase entry; the feed-forward carries the
-    drag as the flight computer's model estimator has learnt it (zgtool.flight.estimator), the
-    loop the rest (rounding, deadband, gusts). The reading is the payload accelerometer's when
-    the vehicle has one, less the estimator's bias; the gains and the filter are those whose
-    predicted coast g-level is lowest for that sensor's noise, the servo lag and the PWM
-    rounding (zgtool.tuning.zero_g): a quiet sensor buys a fast loop (30 Hz filter, ki 61 /s on
-    the reference vehicle), the IMU's 400 ug/rtHz a slower one (ki 15 /s).
+    Collective thrust = drag feed-forward + observed disturbance + m (kp e + ki int e), e the
+    first-order low-passed accelerometer z reading (m/s^2, FRD, so positive e means the net force
+    pushes down: more thrust). The integrator starts from zero at the phase entry; the
+    feed-forward carries the drag as the flight computer's model estimator has learnt it
+    (zgtool.flight.estimator), the observer what that model cannot know as soon as the vehicle
+    feels it, the loop the rest (rounding, deadband, what the observer's filter holds back).
+
+    The disturbance observer (Ohnishi's, zgtool.tuning.zero_g): the thrust the onboard servo
+    model says the rotors give now, plus m times the unfiltered reading, is the drag the vehicle
+    feels now (its body-z force balance); less the feed-forward, low-passed at ``observer_hz``,
+    it is the drag error of the gusts and of the drag model, which the PI alone would meet only
+    at its integral rate (a gust's drag change that ramps at r m/s^3 leaves it r / ki). With an
+    exact servo model the observer closes no loop through the servos, so the PI keeps its
+    margins. The reading is the payload accelerometer's when the vehicle has one, less the
+    estimator's bias; the gains, the filters and the observer's bandwidth are those whose
+    predicted g-level is lowest for that sensor's noise, the servo lag, the PWM rounding and a
+    calm day's gusts (zgtool.tuning.zero_g).
     """
 
-    def __init__(self, gains: Pid, filter_hz: float, dt: float, mass_kg: float, servo_tau_s: float):
+    def __init__(self, gains: Pid, filter_hz: float, dt: float, mass_kg: float, servo_tau_s: float,
+                 observer_hz: float = 0.0):
         self.g = gains
         self.engage_ticks = int(math.ceil(self.ENGAGE_SERVO_TAUS * servo_tau_s / dt))
         self.ticks = 0
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * filter_hz * dt)
+        self.beta = 1.0 - math.exp(-2.0 * math.pi * observer_hz * dt) if observer_hz > 0.0 else 0.0
         self.dt = dt
         self.mass = mass_kg
         self.filtered = 0.0
         self.integral = 0.0
         self.previous = 0.0
+        self.disturbance_n = 0.0
         self.engaged = False
 
     def reset(self, accel_z: float) -> None:
         self.filtered = accel_z
         self.previous = accel_z
         self.integral = 0.0
+        self.disturbance_n = 0.0
         self.engaged = False
         self.ticks = 0
 
@@ -122,14 +150,19 @@ class SpecificForceLoop:
     ENGAGE_MPS2 = 0.5
     ENGAGE_SERVO_TAUS = 4.0
 
-    def step(self, accel_z: float, drag_feedforward_n: float) -> float:
+    def step(self, accel_z: float, drag_feedforward_n: float, thrust_now_n: float | None = None) -> float:
+        """Collective thrust (N); ``thrust_now_n`` the onboard servo model's thrust at this
+        instant (N, None: no servo model, no observer)."""
         self.filtered += self.alpha * (accel_z - self.filtered)
         e = self.filtered
         de = (e - self.previous) / self.dt
         self.previous = e
+        if self.beta > 0.0 and thrust_now_n is not None:
+            felt = thrust_now_n + self.mass * accel_z
+            self.disturbance_n += self.beta * (felt - drag_feedforward_n - self.disturbance_n)
         self.ticks += 1
         self.engaged = self.engaged or abs(e) <= self.ENGAGE_MPS2 or self.ticks >= self.engage_ticks
         if not self.engaged:
             return drag_feedforward_n + self.mass * self.integral
         self.integral = max(-3.0, min(3.0, self.integral + self.g.ki * e * self.dt))
-        return drag_feedforward_n + self.mass * (self.g.kp * e + self.integral + self.g.kd * de)
+        return drag_feedforward_n + self.disturbance_n + self.mass * (self.g.kp * e + self.integral + self.g.kd * de)

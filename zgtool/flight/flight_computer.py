@@ -16,8 +16,8 @@ from zgtool.safety.fault_detector import ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
-from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, lateral_acceleration,
-                                   tilt_for_acceleration)
+from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, drift_acceleration,
+                                      lateral_acceleration, tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
 from zgtool.flight.estimator import WindEstimator, ZeroGModelEstimator
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
@@ -45,9 +45,12 @@ ESTIMATOR_CLEAR_M = 2.0
 #: velocity): 0.15-0.25 m/s at the coast's entry, more while it settles; the coast's drift starts
 #: above this (FlightComputer._drift_velocity; at 0.3 m/s a false drift cost the calm reference
 #: mission 16 % of its level, at 0.5 m/s nothing, and the cone caps the drift near 0.4 m/s anyway).
-WIND_DEADBAND_MPS = 0.5
+WIND_DEADBAND_MPS = 0.3
 #: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
 WIND_SETTLE_S = 0.5
+#: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
+#: `zgtool tune`) and the lateral loop's first step, counted in the drift's room.
+BRAKE_RESPONSE_S = 0.5
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
                     MissionMode.ABORT})
@@ -128,6 +131,24 @@ def zero_g_sensor_sigma(vehicle) -> float:
     return pay.accel_noise_density_mps2_rthz * math.sqrt(min(pay.rate_hz, vehicle.imu.rate_hz) / 2.0)
 
 
+def window_edge_mps(vehicle) -> float:
+    """Speed (m/s) at the ends of the required window centred on the apex: g0 t_req / 2."""
+    return G0 * vehicle.mission.required_duration_s / 2.0
+
+
+def cone_room_m(fence, altitude_m: float) -> float:
+    """The nominal cone's radius at an altitude less the critical margin (m)."""
+    return fence.cone_base_radius_m + fence.cone_slope * altitude_m - CRITICAL_MARGIN_M
+
+
+def drift_room_m(vehicle, fence) -> float:
+    """Room of the coast's drift with the air mass (m): the cone at the altitude where the
+    required window ends, edge^2 / (2 g0) under the planned apex (past it the drift is stopped
+    by an early braking, FlightComputer._drift_leaves_cone)."""
+    edge = window_edge_mps(vehicle)
+    return cone_room_m(fence, vehicle.mission.apex_m - edge * edge / (2.0 * G0))
+
+
 def measured_thrust_n(plant, servo_pos_us) -> float:
     """Total static thrust (N, stand density) at the measured actuator positions."""
     if plant.fixed_pitch:
@@ -166,7 +187,8 @@ class FlightComputer:
         self.altitude = AltitudeHold(dt)
         actuator = actuator_params(vehicle, model, assumed=True)
         tau = actuator.time_constant_s
-        self.zero_g = SpecificForceLoop(gains.vertical_accel, gains.accel_filter_hz, dt, self.mass, tau)
+        self.zero_g = SpecificForceLoop(gains.vertical_accel, gains.accel_filter_hz, dt, self.mass, tau,
+                                        gains.observer_hz)
         self.mission = MissionLogic(MissionPlan(
             manual_s=MANUAL_BEFORE_SWITCH_S, countdown_s=vehicle.mission.countdown_s, apex_m=vehicle.mission.apex_m,
             park_altitude_m=vehicle.mission.park_altitude_m, servo_tau_s=tau, mass_kg=self.mass,
@@ -181,7 +203,7 @@ class FlightComputer:
         self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else tau, actuator.deadband_us, dt,
-                                            vehicle.servo.neutral_us)
+                                            vehicle.servo.neutral_us, gains.servo_lead_hz)
         self.wind = WindEstimator(self.mass, af.lateral_drag_area_m2, dt)
         self.model_estimator = ZeroGModelEstimator(self.mass, dt, zero_g_sensor_sigma(vehicle),
                                                    thrust_readback_sigma_n(model))
@@ -210,10 +232,12 @@ class FlightComputer:
         self._monitor(t, m, alt, density)
         if self.mission.mode == MissionMode.ASCENT and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
             self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
-        if self.mission.mode in (MissionMode.ASCENT, MissionMode.MICROGRAVITY) and alt > ESTIMATOR_CLEAR_M:
+        if self._learns_model() and alt > ESTIMATOR_CLEAR_M:
             self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
                                         ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
         gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == MissionMode.ASCENT else 0.0
+        if self.mission.mode == MissionMode.MICROGRAVITY and self._drift_leaves_cone(m, alt, climb):
+            self.mission.brake(t)
         mode = self.mission.step(t, alt, climb, gain, density)
         if mode == MissionMode.TERMINATE:
             self.last_commands = [self.vehicle.servo.neutral_us] * 4
@@ -257,32 +281,64 @@ class FlightComputer:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
         if mode == MissionMode.MICROGRAVITY:
             accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
-            return self.zero_g.step(accel_z, self._coast_thrust_n(m, density)), (0.0, 0.0)
+            return self.zero_g.step(accel_z, self._coast_thrust_n(m, density), self._thrust_now_n(ratio)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
-        vt = self._drift_velocity() if mode == MissionMode.ASCENT else (0.0, 0.0)
+        vt = self._drift_velocity(m.pos, climb, density) if mode == MissionMode.ASCENT else (0.0, 0.0)
         if vt != (0.0, 0.0):
             # enter the coast drifting with the air mass, as fast as the nominal cone allows
-            an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m.vel[0] - vt[0], m.vel[1] - vt[1]))
+            an, ae = drift_acceleration(m.vel[:2], vt)
         if mode in (MissionMode.ASCENT, MissionMode.BRAKING):
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
 
-    def _drift_velocity(self) -> tuple[float, float]:
-        """Ground velocity (N, E) to enter the coast with: the wind estimate, capped so that the
-        coast's drift (about the fall from the apex to the park altitude and back up,
-        2 sqrt(2 (apex - park) / g0)) stays inside the nominal cone at the park altitude, less the
-        critical margin; and WIND_DEADBAND_MPS less, the wind estimate's error in calm air (a
-        drift on a false wind costs more than the calm coast's lateral drag)."""
-        plan, fence = self.vehicle.mission, self.geofence
-        coast_s = 2.0 * math.sqrt(2.0 * max(plan.apex_m - plan.park_altitude_m, 0.0) / G0)
-        room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
-        cap = max(room_m, 0.0) / max(coast_s, 1e-9)
+    def _thrust_now_n(self, ratio: float) -> float | None:
+        """Total thrust (N) at the onboard servo model's positions, the fault detector's model
+        advanced to this instant by the commands that drove the servos (None without one)."""
+        if self.detector is None:
+            return None
+        return ratio * measured_thrust_n(self.model.plant, self.detector.model.position)
+
+    def _learns_model(self) -> bool:
+        """The model estimator learns in the boost, and in the coast only without the disturbance
+        observer: with it, the coast's drag errors (gusts above all, which the estimator's model
+        does not have) are the observer's, and the estimator, fed them, would move its bias
+        state, the loop's zero (measured: the descent's level 0.53 against 0.21e-3 g rms with it
+        frozen, median of 16 gusty Monte Carlo runs)."""
+        mode = self.mission.mode
+        return mode == MissionMode.ASCENT or (mode == MissionMode.MICROGRAVITY and
+                                              (self.zero_g.beta == 0.0 or self.detector is None))
+
+    def _drift_leaves_cone(self, m: Measurements, alt: float, climb: float) -> bool:
+        """True once the required window is over (descending faster than its edge speed,
+        window_edge_mps) while the lateral drift, kept up over the free fall to the park
+        altitude, would leave the nominal cone there less the critical margin: the braking then
+        starts early and, at full thrust, steers back (the coast itself has no lateral authority)."""
+        plan = self.vehicle.mission
+        if climb >= -window_edge_mps(self.vehicle):
+            return False
+        t_s = (math.sqrt(climb * climb + 2.0 * G0 * max(alt - plan.park_altitude_m, 0.0)) + climb) / G0
+        return (math.hypot(m.pos[0] + m.vel[0] * t_s, m.pos[1] + m.vel[1] * t_s)
+                > cone_room_m(self.geofence, plan.park_altitude_m))
+
+    def _drift_velocity(self, pos, climb: float, density: float) -> tuple[float, float]:
+        """Ground velocity (N, E) to enter the coast with: the wind estimate, WIND_DEADBAND_MPS
+        less (the estimate's error in calm air: a drift on a false wind costs more than the calm
+        coast's lateral drag), capped so that the drift stays inside the nominal cone until the
+        required window ends (drift_room_m). The drift is counted from where the vehicle is now
+        along the wind, over the time to the window's end, t = (climb + edge) / g0 plus
+        BRAKE_RESPONSE_S (the early braking's tilt takes that to bite), plus the push of the
+        lateral drag of the air the vehicle does not keep up with, at most the whole wind's:
+        a t^2 / 2 with a = rho (S C_d)_lat W^2 / (2 m)."""
         wn, we = self.wind.wind_ne
         speed = math.hypot(wn, we)
         if self.wind.samples * self.dt < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
             return 0.0, 0.0
+        t_s = (max(climb, 0.0) + window_edge_mps(self.vehicle)) / G0 + BRAKE_RESPONSE_S
+        downwind_m = max((pos[0] * wn + pos[1] * we) / speed, 0.0)
+        push_m = 0.25 * density * self.wind.cda * speed * speed / self.mass * t_s * t_s
+        cap = max(drift_room_m(self.vehicle, self.geofence) - downwind_m - push_m, 0.0) / t_s
         scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
         return wn * scale, we * scale
 

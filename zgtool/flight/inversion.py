@@ -75,19 +75,23 @@ class ThrustInverter:
 
 class ServoCompensator:
     """Actuator inversion on the flight computer: lead tau * d/dt cancels the known servo lag
-    (the inverse of 1/(tau s + 1), its derivative low-passed at DERIVATIVE_HZ so sensor noise is
-    not amplified without bound), and half the deadband is added in the direction of motion to
+    (the inverse of 1/(tau s + 1), its derivative low-passed at ``derivative_hz`` so sensor noise
+    is not amplified without bound: the gains' servo_lead_hz, which `zgtool tune` chooses with
+    the 0-g loop, zgtool.tuning.zero_g), and half the deadband is added in the direction of motion to
     cancel the backlash (backlash inverse, Tao & Kokotovic 1996, ch. 2). Without it the servo
     trails a ramping command by tau * rate + deadband / 2, which is what holds the 0-g phase
     above 1e-2 g (a type-1 loop cannot follow the drag ramp)."""
 
+    #: Lead filter when none is given (the attitude loops' original choice).
     DERIVATIVE_HZ = 8.0
     REVERSAL_US_PER_S = 4.0   # direction-of-motion hysteresis, so noise does not flip it
     MAX_LEAD_US = 20.0        # the lead cancels ramps; on steps (phase changes) it would only saturate
 
-    def __init__(self, tau_s: float, deadband_us: float, dt: float, neutral_us: float):
+    def __init__(self, tau_s: float, deadband_us: float, dt: float, neutral_us: float,
+                 derivative_hz: float | None = None):
         self.tau, self.half, self.dt = tau_s, 0.5 * deadband_us, dt
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * self.DERIVATIVE_HZ * dt)
+        self.derivative_hz = self.DERIVATIVE_HZ if derivative_hz is None else derivative_hz
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * self.derivative_hz * dt)
         self.prev = None
         self.rate = [0.0] * 4
         self.direction = [0.0] * 4

@@ -82,6 +82,11 @@ class MissionLogic:
             self._enter(t, MissionMode.ABORT)
             self.events[-1] = (t, f"abort: {reason}")
 
+    def brake(self, t: float) -> None:
+        """End the coast now (the flight computer's call: its drift would leave the nominal cone)."""
+        if self.mode == MissionMode.MICROGRAVITY:
+            self._enter(t, MissionMode.BRAKING)
+
     def terminate(self, t: float, reason: str) -> None:
         if self.mode != MissionMode.TERMINATE:
             self._enter(t, MissionMode.TERMINATE)

@@ -18,7 +18,8 @@ Switches (each removes one thing and nothing else; gains stay the nominal flight
 - servo_lag: the servo time constant becomes one plant step (the fastest lag the fixed-step
   integrator resolves; 0 would make it stiff), in the plant and in the flight computer;
 - drag_model_error: the plant's drag is the vehicle file's (no body_drag effect, no dispersion);
-- wind: no mean wind, no gusts;
+- mean_wind: no mean wind (the gusts stay);
+- gusts: no gusts (the mean wind stays);
 - integration_step: a four times finer plant step.
 """
 
@@ -33,8 +34,8 @@ import numpy as np
 from zgtool.sim.run import score_simulated
 from zgtool.sim.simulator import SimConfig, simulate_mission
 
-CONTRIBUTORS = ("sensor_noise", "pwm_quantization", "deadband", "servo_lag", "drag_model_error", "wind",
-                "integration_step")
+CONTRIBUTORS = ("sensor_noise", "pwm_quantization", "deadband", "servo_lag", "drag_model_error", "mean_wind",
+                "gusts", "integration_step")
 COAST_MARGIN_S = 0.5
 _SERVO_EFFECTS = {"deadband": "servo_deadband", "servo_lag": "servo_lag", "drag_model_error": "body_drag"}
 
@@ -49,8 +50,10 @@ def switched_off(name: str, vehicle, truth, config: SimConfig):
         return vehicle, truth, dataclasses.replace(config, sensor_noise=False)
     if name == "pwm_quantization":
         return vehicle, truth, dataclasses.replace(config, pwm_quantization=False)
-    if name == "wind":
-        return vehicle, truth, dataclasses.replace(config, wind_ned_mps=(0.0, 0.0, 0.0), gust_sigma_mps=0.0)
+    if name == "mean_wind":
+        return vehicle, truth, dataclasses.replace(config, wind_ned_mps=(0.0, 0.0, 0.0))
+    if name == "gusts":
+        return vehicle, truth, dataclasses.replace(config, gust_sigma_mps=0.0)
     if name == "integration_step":
         return vehicle, truth, dataclasses.replace(config, dt_s=config.dt_s / 4.0)
     if name in ("deadband", "servo_lag"):

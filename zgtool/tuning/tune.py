@@ -37,7 +37,7 @@ from zgtool.errors import ParameterError, ZgtoolError, require_in_range
 from zgtool.flight.inversion import ServoCompensator
 from zgtool.tuning import loops
 from zgtool.tuning.linearize import OperatingPoint, operating_points
-from zgtool.tuning.zero_g import ZeroGDesign, design_zero_g, tune_vertical
+from zgtool.tuning.zero_g import FILTER_CANDIDATES_HZ, ZeroGDesign, design_zero_g, lead_actuator
 
 INTEGRAL_MAX = 0.3       # PI zero at most 0.3 w_c: its phase lag at w_c stays under 17 deg
 INTEGRAL_MIN = 0.1       # and at least 0.1 w_c: a torque disturbance decays within ~10 / w_c
@@ -134,6 +134,8 @@ class TuneResult:
                                  "ramp_error_per_mps3_s": 1.0 / v.ki}
         out["derivative_cutoff_hz"] = self.gains.derivative_cutoff_hz
         out["accel_filter_hz"] = self.gains.accel_filter_hz
+        out["servo_lead_hz"] = self.gains.servo_lead_hz
+        out["observer_hz"] = self.gains.observer_hz
         out["zero_g_trade"] = None if self.zero_g is None else self.zero_g.to_dict()
         out["servo_limit_hz"] = self.servo_limit_hz
         out["operating_points"] = {"hover": self.hover.to_dict(), "coast": self.coast.to_dict()}
@@ -260,40 +262,48 @@ def _setup(vehicle, spec: TuneSpec, model=None):
     tau = vehicle.servo.time_constant_s
     act = loops.Actuator(tau, tau, 2.0 * math.pi * ServoCompensator.DERIVATIVE_HZ, period)
     w = loops.grid(period)
-    wd = 2.0 * math.pi * spec.derivative_cutoff_hz
-    gains = (hover.roll_gain, hover.pitch_gain, hover.yaw_gain)
-    axes = {name: _Axis(inertia, g, act, wd, w)
-            for name, inertia, g in zip(AXES, vehicle.airframe.inertia_kg_m2, gains)}
     servo_limit = 1.0 / tau
     if spec.rate_crossover_hz is not None and 2.0 * math.pi * spec.rate_crossover_hz > servo_limit * (1 + 1e-9):
         raise ParameterError({"rate_crossover_hz": spec.rate_crossover_hz}, "above what the servo allows, "
                           f"its corner 1/(2 pi tau) = {servo_limit / (2 * math.pi):.3f} Hz "
                           f"(servo.time_constant_s = {tau:g} s)")
     wc_max = servo_limit if spec.rate_crossover_hz is None else 2.0 * math.pi * spec.rate_crossover_hz
-    return hover, coast, act, w, axes, wc_max
+    return hover, coast, act, w, wc_max
+
+
+def _axes(vehicle, spec: TuneSpec, hover, act: loops.Actuator, w: np.ndarray) -> dict:
+    wd = 2.0 * math.pi * spec.derivative_cutoff_hz
+    gains = (hover.roll_gain, hover.pitch_gain, hover.yaw_gain)
+    return {name: _Axis(inertia, g, act, wd, w) for name, inertia, g in zip(AXES, vehicle.airframe.inertia_kg_m2, gains)}
 
 
 def _design(vehicle, spec: TuneSpec, model=None):
-    hover, coast, act, w, axes, wc_max = _setup(vehicle, spec, model)
+    """The 0-g loop first (its trade chooses the servo lead every loop flies), then each
+    attitude axis with that lead."""
+    hover, coast, act, w, wc_max = _setup(vehicle, spec, model)
+    vertical, filter_hz, zero_g, lead_hz, observer_hz = _design_vertical(vehicle, spec, hover, act, w)
+    act = lead_actuator(act, lead_hz)
+    axes = _axes(vehicle, spec, hover, act, w)
     pids = {}
     for name, ax in axes.items():
         rate = tune_rate(ax, spec, wc_max, name)
         wc_rate = _rate_margins(ax, rate).crossover_radps
         pids[name] = AxisGains(rate=rate, angle=tune_angle(ax, rate, spec, wc_rate, name))
-    vertical, filter_hz, zero_g = _design_vertical(vehicle, spec, hover, act, w)
     gs = GainSet(**pids, vertical_accel=vertical, derivative_cutoff_hz=spec.derivative_cutoff_hz,
-                 accel_filter_hz=filter_hz, source="zgtool tune")
+                 accel_filter_hz=filter_hz, servo_lead_hz=lead_hz, observer_hz=observer_hz, source="zgtool tune")
     return gs, hover, coast, act, w, axes, wc_max, zero_g
 
 
-def _design_vertical(vehicle, spec: TuneSpec, hover, act, w) -> tuple[Pid, float, ZeroGDesign | None]:
-    """The 0-g loop: at the given accelerometer filter, or (default) the filter and PI whose
-    predicted coast g-level is lowest for the vehicle's sensor (zgtool.tuning.zero_g)."""
+def _design_vertical(vehicle, spec: TuneSpec, hover, act, w):
+    """The 0-g loop: (PI, accelerometer filter, trade or None, servo lead, observer) whose
+    predicted level is lowest for the vehicle's sensor (zgtool.tuning.zero_g), at the given
+    accelerometer filter when there is one. A fixed-pitch vehicle (no servo, no servo model)
+    keeps the default lead and flies no observer."""
     pm, gm = spec.phase_margin_deg, spec.gain_margin_db
-    if spec.accel_filter_hz is not None:
-        return tune_vertical(act, hover.vertical_gain, spec.accel_filter_hz, pm, gm, w), spec.accel_filter_hz, None
-    design = design_zero_g(vehicle, hover.vertical_gain, act, w, pm, gm)
-    return design.chosen.gains, design.chosen.filter_hz, design
+    filters = FILTER_CANDIDATES_HZ if spec.accel_filter_hz is None else (spec.accel_filter_hz,)
+    design = design_zero_g(vehicle, hover.vertical_gain, act, w, pm, gm, filters)
+    c = design.chosen
+    return c.gains, c.filter_hz, design if spec.accel_filter_hz is None else None, c.lead_hz, c.observer_hz
 
 
 def tune_gains(vehicle, spec: TuneSpec | None = None, model=None) -> GainSet:

@@ -27,6 +27,7 @@ _MAX_LEAD_US = ServoCompensator.MAX_LEAD_US
 wrap_pi = njit(cache=True, error_model="numpy")(pid.wrap_pi)
 tilt_for_acceleration = njit(cache=True, error_model="numpy")(controller.tilt_for_acceleration)
 lateral_acceleration = njit(cache=True, error_model="numpy")(controller.lateral_acceleration)
+drift_acceleration = njit(cache=True, error_model="numpy")(controller.drift_acceleration)
 _LEVEL_NONE, _LEVEL_YAW, _LEVEL_THRUST, _LEVEL_ROLL_PITCH = (int(v) for v in MixLevel)
 
 
@@ -85,25 +86,31 @@ def zero_g_reset(fs, accel_z):
     fs[FS.ZG_FILT] = accel_z
     fs[FS.ZG_PREV] = accel_z
     fs[FS.ZG_INT] = 0.0
+    fs[FS.ZG_DIST] = 0.0
     fs[FS.ZG_ENGAGED] = 0.0
     fs[FS.ZG_TICKS] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def zero_g_step(fp, fs, accel_z, drag_feedforward_n):
-    """zgtool.flight.controller.SpecificForceLoop.step: collective thrust (N)."""
+def zero_g_step(fp, fs, accel_z, drag_feedforward_n, thrust_now_n, has_thrust):
+    """zgtool.flight.controller.SpecificForceLoop.step: collective thrust (N); ``thrust_now_n``
+    the onboard servo model's thrust, read when ``has_thrust`` (the reference's not None)."""
     dt, mass = fp[FP.DT], fp[FP.MASS]
     fs[FS.ZG_FILT] += fp[FP.ZG_ALPHA] * (accel_z - fs[FS.ZG_FILT])
     e = fs[FS.ZG_FILT]
     de = (e - fs[FS.ZG_PREV]) / dt
     fs[FS.ZG_PREV] = e
+    beta = fp[FP.ZG_BETA]
+    if beta > 0.0 and has_thrust:
+        felt = thrust_now_n + mass * accel_z
+        fs[FS.ZG_DIST] += beta * (felt - drag_feedforward_n - fs[FS.ZG_DIST])
     fs[FS.ZG_TICKS] += 1.0
     if fs[FS.ZG_ENGAGED] == 0.0 and (abs(e) <= _ENGAGE_MPS2 or fs[FS.ZG_TICKS] >= fp[FP.ZG_ENGAGE_TICKS]):
         fs[FS.ZG_ENGAGED] = 1.0
     if fs[FS.ZG_ENGAGED] == 0.0:
         return drag_feedforward_n + mass * fs[FS.ZG_INT]
     fs[FS.ZG_INT] = max(-3.0, min(3.0, fs[FS.ZG_INT] + fp[FP.ZG_KI] * e * dt))
-    return drag_feedforward_n + mass * (fp[FP.ZG_KP] * e + fs[FS.ZG_INT] + fp[FP.ZG_KD] * de)
+    return drag_feedforward_n + fs[FS.ZG_DIST] + mass * (fp[FP.ZG_KP] * e + fs[FS.ZG_INT] + fp[FP.ZG_KD] * de)
 
 
 @njit(cache=True, error_model="numpy")

@@ -11,16 +11,16 @@ from numba import njit
 
 from zgtool.constants import G0
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
-from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M, GROUND_IDLE_FRACTION, MIN_YAW_EFFECTIVENESS_M,
-                                           WIND_DEADBAND_MPS, WIND_SETTLE_S)
-from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, inverse_position, lateral_acceleration,
-                                         mix, quantize, tilt_for_acceleration, yaw_effectiveness, zero_g_reset,
-                                         zero_g_step)
+from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, ESTIMATOR_CLEAR_M, GROUND_IDLE_FRACTION,
+                                           MIN_YAW_EFFECTIVENESS_M, WIND_DEADBAND_MPS, WIND_SETTLE_S)
+from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, drift_acceleration, inverse_position,
+                                         lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
+                                         zero_g_reset, zero_g_step)
 from zgtool.sim.kernel.estimate_k import bias_observe, feedforward_n, model_update, wind_update
 from zgtool.sim.kernel.layout import FENCE_CRITICAL, FENCE_NOMINAL, FP, FS, REASON_CRITICAL, REASON_NOMINAL, \
     REASON_SERVO, REASON_THRUST
 from zgtool.sim.kernel.safety_k import (ABORT, ASCENT, BRAKING, COUNTDOWN, HOLD, MANUAL, MICROGRAVITY, TERMINATE,
-                                        abort, detector_step, geofence_check, mission_step, terminate,
+                                        abort, detector_step, enter, geofence_check, mission_step, terminate,
                                         thrust_monitor_step)
 
 #: Slots of the measurement vector: gyro, accelerometer, attitude quaternion, position and
@@ -69,13 +69,27 @@ def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
 
 
 @njit(cache=True, error_model="numpy")
-def _drift_velocity(fp, fs):
+def _drift_velocity(fp, fs, m, climb, density):
+    """FlightComputer._drift_velocity: the boost's drift target (N, E), m/s."""
     wn, we = fs[FS.W_N], fs[FS.W_E]
     speed = math.hypot(wn, we)
     if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
         return 0.0, 0.0
-    scale = min(fp[FP.DRIFT_CAP], speed - WIND_DEADBAND_MPS) / speed
+    t_s = (max(climb, 0.0) + fp[FP.WINDOW_EDGE]) / G0 + BRAKE_RESPONSE_S
+    downwind_m = max((m[M_POS] * wn + m[M_POS + 1] * we) / speed, 0.0)
+    push_m = 0.25 * density * fp[FP.W_CDA] * speed * speed / fp[FP.MASS] * t_s * t_s
+    cap = max(fp[FP.DRIFT_ROOM] - downwind_m - push_m, 0.0) / t_s
+    scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
     return wn * scale, we * scale
+
+
+@njit(cache=True, error_model="numpy")
+def _drift_leaves_cone(fp, m, alt, climb):
+    """FlightComputer._drift_leaves_cone: past the required window, would the drift leave the cone?"""
+    if climb >= -fp[FP.WINDOW_EDGE]:
+        return False
+    t_s = (math.sqrt(climb * climb + 2.0 * G0 * max(alt - fp[FP.PARK], 0.0)) + climb) / G0
+    return math.hypot(m[M_POS] + m[M_VEL] * t_s, m[M_POS + 1] + m[M_VEL + 1] * t_s) > fp[FP.PARK_ROOM]
 
 
 @njit(cache=True, error_model="numpy")
@@ -175,12 +189,15 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     if mode == ASCENT and alt > ESTIMATOR_CLEAR_M and fp[FP.HAS_PAYLOAD] != 0.0:
         _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
         wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
-    if (mode == ASCENT or mode == MICROGRAVITY) and alt > ESTIMATOR_CLEAR_M:
+    learns = mode == ASCENT or (mode == MICROGRAVITY and (fp[FP.ZG_BETA] == 0.0 or fp[FP.D_ON] == 0.0))
+    if learns and alt > ESTIMATOR_CLEAR_M:   # FlightComputer._learns_model
         thrust = 0.0
         for i in range(4):
             thrust += _static_thrust(fp, fpv, ftt, m[M_SERVO + i])
         model_update(fp, fs, _zero_g_accel_z(fp, m), _coast_drag_n(fp, m, density), ratio * thrust)
     gain = _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio) if mode == ASCENT else 0.0
+    if mode == MICROGRAVITY and _drift_leaves_cone(fp, m, alt, climb):
+        enter(fs, ev, t, BRAKING, BRAKING, -1.0)   # MissionLogic.brake
     mode = mission_step(fp, fs, ev, t, alt, climb, gain, density)
     if mode == TERMINATE:
         for i in range(4):
@@ -188,14 +205,14 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
         return mode, True, False, 0
     if mode == MICROGRAVITY and fs[FS.ENTERED] == t:
         zero_g_reset(fs, _zero_g_accel_z(fp, m))
-    collective, sp_roll, sp_pitch = _collective(fp, fs, mode, m, rpy, alt, climb, density, ratio)
+    collective, sp_roll, sp_pitch = _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio)
     attitude_step(fp, fs, sp_roll, sp_pitch, 0.0, rpy, m[M_GYRO:M_GYRO + 3], torque)
     level = _allocate(fp, fs, icmd, idq, collective, torque, ratio, mode, cmd, rest)
     return mode, False, mode == BRAKING, level
 
 
 @njit(cache=True, error_model="numpy")
-def _collective(fp, fs, mode, m, rpy, alt, climb, density, ratio):
+def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
     """FlightComputer._collective: total thrust (N, up) and roll, pitch setpoints (rad)."""
     mass = fp[FP.MASS]
     weight = mass * G0
@@ -205,11 +222,16 @@ def _collective(fp, fs, mode, m, rpy, alt, climb, density, ratio):
         return GROUND_IDLE_FRACTION * weight, 0.0, 0.0
     if mode == MICROGRAVITY:
         accel_z = _zero_g_accel_z(fp, m) - fs[FS.E_X + 2]
-        return zero_g_step(fp, fs, accel_z, feedforward_n(fs, _coast_drag_n(fp, m, density))), 0.0, 0.0
+        ff = feedforward_n(fs, _coast_drag_n(fp, m, density))
+        thrust = 0.0
+        if fp[FP.D_ON] != 0.0:   # FlightComputer._thrust_now_n: the detector's servo model
+            for i in range(4):
+                thrust += _static_thrust(fp, fpv, ftt, fs[FS.D_POS + i])
+        return zero_g_step(fp, fs, accel_z, ff, ratio * thrust, fp[FP.D_ON] != 0.0), 0.0, 0.0
     an, ae = lateral_acceleration((0.0, 0.0), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
-    vn, ve = _drift_velocity(fp, fs) if mode == ASCENT else (0.0, 0.0)
+    vn, ve = _drift_velocity(fp, fs, m, climb, density) if mode == ASCENT else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:
-        an, ae = lateral_acceleration((0.0, 0.0), (0.0, 0.0), (m[M_VEL] - vn, m[M_VEL + 1] - ve))
+        an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve))
     if mode == ASCENT or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
         return t_full, roll, pitch

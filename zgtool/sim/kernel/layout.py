@@ -50,11 +50,11 @@ FP = _layout("FP", [
     # attitude PIDs: six blocks of PID_PARAMS
     ("PID", PID_PARAMS * 6),
     # 0-g specific-force loop
-    ("ZG_KP", 1), ("ZG_KI", 1), ("ZG_KD", 1), ("ZG_ALPHA", 1), ("ZG_ENGAGE_TICKS", 1),
+    ("ZG_KP", 1), ("ZG_KI", 1), ("ZG_KD", 1), ("ZG_ALPHA", 1), ("ZG_ENGAGE_TICKS", 1), ("ZG_BETA", 1),
     # lag and backlash compensator
     ("CMP_TAU", 1), ("CMP_HALF", 1), ("CMP_ALPHA", 1),
     # wind estimator
-    ("W_CDA", 1), ("W_ALPHA", 1), ("W_ALPHA_F", 1), ("DRIFT_CAP", 1),
+    ("W_CDA", 1), ("W_ALPHA", 1), ("W_ALPHA_F", 1), ("DRIFT_ROOM", 1), ("PARK_ROOM", 1), ("WINDOW_EDGE", 1),
     # 0-g model estimator (Kalman): random-walk variances per step, measurement noises
     ("E_Q", 3), ("E_RACC", 1), ("E_THRUST_SIGMA", 1),
     # servo fault detector
@@ -69,7 +69,7 @@ FP = _layout("FP", [
 FS = _layout("FS", [
     ("MODE", 1), ("ENTERED", 1), ("SETTLED", 1), ("COMPLETED", 1), ("ABORTED", 1),
     ("PID", PID_STATE * 6), ("ALT_INT", 1),
-    ("ZG_FILT", 1), ("ZG_INT", 1), ("ZG_PREV", 1), ("ZG_ENGAGED", 1), ("ZG_TICKS", 1),
+    ("ZG_FILT", 1), ("ZG_INT", 1), ("ZG_PREV", 1), ("ZG_ENGAGED", 1), ("ZG_TICKS", 1), ("ZG_DIST", 1),
     ("CMP_HAS_PREV", 1), ("CMP_PREV", 4), ("CMP_RATE", 4), ("CMP_DIR", 4),
     ("W_FX", 1), ("W_FY", 1), ("W_N", 1), ("W_E", 1), ("W_SAMPLES", 1),
     ("E_X", 3), ("E_P", 9),

@@ -10,8 +10,7 @@ import math
 import numpy as np
 
 from zgtool.errors import ZgtoolError
-from zgtool.constants import G0
-from zgtool.flight.flight_computer import CRITICAL_MARGIN_M
+from zgtool.flight.flight_computer import cone_room_m, drift_room_m, window_edge_mps
 from zgtool.flight.inversion import ThrustInverter
 from zgtool.io.flightlog import PAYLOAD_ACC, FlightLog
 from zgtool.models.servo import lag_gain
@@ -68,25 +67,18 @@ def flight_params(prep) -> np.ndarray:
         _pid_block(fp, 2 * axis, cascade.angle, fc.dt)
         _pid_block(fp, 2 * axis + 1, cascade.rate, fc.dt)
     zg = fc.zero_g
-    fp[[FP.ZG_KP, FP.ZG_KI, FP.ZG_KD, FP.ZG_ALPHA, FP.ZG_ENGAGE_TICKS]] = (zg.g.kp, zg.g.ki, zg.g.kd, zg.alpha,
-                                                                           zg.engage_ticks)
+    fp[[FP.ZG_KP, FP.ZG_KI, FP.ZG_KD, FP.ZG_ALPHA, FP.ZG_ENGAGE_TICKS, FP.ZG_BETA]] = (
+        zg.g.kp, zg.g.ki, zg.g.kd, zg.alpha, zg.engage_ticks, zg.beta)
     cmp = fc.compensator
     fp[[FP.CMP_TAU, FP.CMP_HALF, FP.CMP_ALPHA]] = (cmp.tau, cmp.half, cmp.alpha)
-    fp[[FP.W_CDA, FP.W_ALPHA, FP.W_ALPHA_F, FP.DRIFT_CAP]] = (fc.wind.cda, fc.wind.alpha, fc.wind.alpha_force,
-                                                              _drift_cap(fc))
+    fp[[FP.W_CDA, FP.W_ALPHA, FP.W_ALPHA_F]] = (fc.wind.cda, fc.wind.alpha, fc.wind.alpha_force)
+    fp[[FP.DRIFT_ROOM, FP.PARK_ROOM, FP.WINDOW_EDGE]] = (
+        drift_room_m(v, fc.geofence), cone_room_m(fc.geofence, v.mission.park_altitude_m), window_edge_mps(v))
     est = fc.model_estimator
     fp[FP.E_Q:FP.E_Q + 3] = est.q_diag
     fp[[FP.E_RACC, FP.E_THRUST_SIGMA]] = (est.r_accel, est.thrust_sigma_n)
     _safety_params(fp, fc)
     return fp
-
-
-def _drift_cap(fc) -> float:
-    """FlightComputer._drift_velocity's cap, the same expression."""
-    plan, fence = fc.vehicle.mission, fc.geofence
-    coast_s = 2.0 * math.sqrt(2.0 * max(plan.apex_m - plan.park_altitude_m, 0.0) / G0)
-    room_m = fence.cone_base_radius_m + fence.cone_slope * plan.park_altitude_m - CRITICAL_MARGIN_M
-    return max(room_m, 0.0) / max(coast_s, 1e-9)
 
 
 def _safety_params(fp: np.ndarray, fc) -> None:
