@@ -12,7 +12,7 @@ from zgtool.control.gains import GainSet
 from zgtool.control.mixer import mix
 from zgtool.dynamics.plant import air_density, curve_lookup
 from zgtool.dynamics.quaternion import rotation_matrix, to_euler
-from zgtool.safety.fault_detector import ServoFaultDetector
+from zgtool.safety.fault_detector import TAU_TOLERANCE, ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
@@ -36,6 +36,11 @@ CRITICAL_MARGIN_M = 1.0
 #: Relative uncertainty of the drag coefficients the critical-volume test allows for (2 sigma of
 #: the 15 % the Monte Carlo disperses: C_d is not measured on each build).
 DRAG_UNCERTAINTY = 0.3
+#: The mission's transitions are planned for a servo this much slower than the vehicle file's (the
+#: healthy servo's tolerance, zgtool.safety.fault_detector): with the file's own, a 33 % slower
+#: servo kept the boost's excess thrust on long enough to carry the apex past the ceiling margin
+#: and the critical test cut the motors (it costs the nominal coast 1.6 m of apex, 0.1 s).
+PLAN_TAU_TOLERANCE = TAU_TOLERANCE
 #: Time on the ground in manual before the pilot flips the mission switch (s).
 MANUAL_BEFORE_SWITCH_S = 1.0
 #: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
@@ -191,7 +196,8 @@ class FlightComputer:
                                         gains.observer_hz)
         self.mission = MissionLogic(MissionPlan(
             manual_s=MANUAL_BEFORE_SWITCH_S, countdown_s=vehicle.mission.countdown_s, apex_m=vehicle.mission.apex_m,
-            park_altitude_m=vehicle.mission.park_altitude_m, servo_tau_s=tau, mass_kg=self.mass,
+            park_altitude_m=vehicle.mission.park_altitude_m, servo_tau_s=tau * (1.0 + PLAN_TAU_TOLERANCE),
+            mass_kg=self.mass,
             max_total_thrust_n=4.0 * t_max, stand_density_kg_m3=vehicle.thrust_curve.stand_air_density_kg_m3,
             brake_drag_area_m2=af.planform_area_m2 * af.air_brake_drag_coefficient))
         self.detector = None if model.fixed_pitch else ServoFaultDetector.from_vehicle(
@@ -200,7 +206,7 @@ class FlightComputer:
         # the critical test keeps CRITICAL_MARGIN_M in hand for what its ballistic model leaves
         # out (gusts, estimator error), as zgtool.safety.geofence asks
         self.geofence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
-        self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
+        self.thrust_monitor = None if model.fixed_pitch else ThrustMonitor(vehicle, model, dt, DRAG_UNCERTAINTY)
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else tau, actuator.deadband_us, dt,
                                             vehicle.servo.neutral_us, gains.servo_lead_hz)
@@ -259,7 +265,8 @@ class FlightComputer:
                     self.faults_detected.append((i + 1, t))
                     self.mission.abort(t, f"servo fault on rotor {i + 1}")
             self.servo_flags = flags
-        if self.thrust_monitor is not None and self.mission.mode in FLYING:
+        if self.thrust_monitor is not None and self.mission.mode in FLYING and alt > ESTIMATOR_CLEAR_M:
+            # (clear of the ground: its reaction is a force the monitor's model does not have)
             rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))
             if rotor is not None:
                 self.faults_detected.append((rotor, t))

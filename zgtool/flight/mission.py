@@ -35,6 +35,8 @@ class MissionPlan:
     countdown_s: float
     apex_m: float
     park_altitude_m: float
+    #: servo time constant the transitions are planned for: the slowest healthy servo's
+    #: (FlightComputer), so a slow one neither carries the coast over the apex nor brakes late
     servo_tau_s: float
     mass_kg: float
     max_total_thrust_n: float      # at the stand's density

@@ -22,6 +22,23 @@ errs by up to deadband/2 after a reversal; the rest is the read-back noise sigma
 Gaussian noise and that mismatch, a sample exceeds the threshold with probability at most
 P(|n| > k sigma) = erfc(k/sqrt 2) (5.7e-7 for k = 5), and N consecutive ones (persistence) with
 at most that to the power N for independent samples.
+
+A healthy servo is not the model exactly: its time constant, its timing and its band differ
+from the vehicle file's within tolerances, and what that leaves is bounded, not noise. With the
+lag gains c = 1 - exp(-dt / tau) of the model and c_t of a true servo whose tau lies in
+tau (1 +- d) and whose command may arrive one sample late, the residual r = y_model - y_true
+obeys r_k = (1 - c_t) r_{k-1} + (c - c_t)(b_k - y_{k-1}) + c_t (b_k - b_{k-1}) (b the play
+output, y the model position; subtract the two lag steps), so
+
+    R_k = (1 - c_slow) R_{k-1} + max|c - c_t| |b_k - y_{k-1}| + c_fast |b_k - b_{k-1}|
+
+bounds |r_k| (c_slow, c_fast: the gains of tau (1 + d) and tau (1 - d)): R grows with what the
+model still has to travel, so a step of 300 us (the boost's start) allows the ~10 us a 7 %
+slower servo trails by, while a servo at rest allows nothing. The detector flags a residual above
+the threshold plus R (``from_vehicle``: tau +-30 %, one sample of skew, a band up to three times
+the file's); a stuck, runaway or five-times-slow servo leaves the band within a few samples of
+the command moving (the residual grows with (1 - exp(-t / tau)) of the step, R with at most 0.3
+of it).
 """
 
 from __future__ import annotations
@@ -35,6 +52,14 @@ from zgtool.errors import ZgtoolError
 from zgtool.models.servo import lag_gain, lag_step, play_step
 
 N_ROTORS = 4
+#: Tolerances of a healthy servo against the vehicle file's model (``from_vehicle``): its time
+#: constant within +-30 % (the range `zgtool tune` checks the loops' margins against, the Monte
+#: Carlo's 3-sigma spread), its command up to one sample late (SPEC 4.1: channels may lag one
+#: another by up to one sample period; a PWM frame), its backlash up to three times the file's
+#: band (servos wear; healthy builds flown at 9-14 us against the file's 5 us aborted their
+#: missions on a false servo fault).
+TAU_TOLERANCE = 0.3
+DEADBAND_TOLERANCE = 2.0
 
 
 @dataclass(frozen=True)
@@ -111,18 +136,31 @@ class ServoFaultDetector:
     """Residual fault detector for the four servos (seed); see the module docstring."""
 
     def __init__(self, time_constant_s: float, deadband_us: float, threshold_us: float,
-                 persistence_s: float, dt: float, *, sample_delay: int = 0):
+                 persistence_s: float, dt: float, *, sample_delay: int = 0, tau_tolerance: float = 0.0,
+                 skew_tolerance: bool = False):
+        """``tau_tolerance`` (relative) and ``skew_tolerance`` (one sample) widen the threshold
+        by the mis-modelled servo's bound R (module docstring); 0 and False: the exact model."""
         if not threshold_us > 0 or not persistence_s >= 0 or not dt > 0:
             raise ZgtoolError(f"fault detector: needs threshold_us > 0, persistence_s >= 0, dt > 0, "
                               f"got {threshold_us}, {persistence_s}, {dt}")
         if sample_delay not in (0, 1):
             raise ZgtoolError(f"fault detector: sample_delay must be 0 or 1, got {sample_delay}")
+        if not 0.0 <= tau_tolerance < 1.0:
+            raise ZgtoolError(f"fault detector: tau_tolerance must be in [0, 1), got {tau_tolerance}")
         self.model = ServoModel(time_constant_s, deadband_us)
         self.threshold_us = float(threshold_us)
         self.persistence_s = float(persistence_s)
         self.dt = float(dt)
         self.sample_delay = sample_delay
+        self.tau_tolerance = float(tau_tolerance)
+        self.skew_tolerance = bool(skew_tolerance)
         self.reset()
+
+    def bound_gains(self, dt: float) -> tuple[float, float, float]:
+        """(c_slow, max |c - c_t|, c_fast or 0 without skew) of the bound R over a step dt."""
+        tau, d = self.model.time_constant_s, self.tau_tolerance
+        c, slow, fast = lag_gain(dt, tau), lag_gain(dt, tau * (1.0 + d)), lag_gain(dt, tau * (1.0 - d))
+        return slow, max(fast - c, c - slow), fast if self.skew_tolerance else 0.0
 
     @classmethod
     def from_vehicle(cls, vehicle, dt: float, noise_sigma_us: float, *, k_sigma: float = 5.0,
@@ -133,13 +171,15 @@ class ServoFaultDetector:
         false-alarm probability by 5 and adds only a quarter of the 0.075 s servo lag to detection.
         """
         s = vehicle.servo
-        return cls(s.time_constant_s, s.deadband_us, default_threshold_us(s.deadband_us, noise_sigma_us, k_sigma),
-                   persistence_s, dt, sample_delay=sample_delay)
+        widest = s.deadband_us * (1.0 + DEADBAND_TOLERANCE)
+        return cls(s.time_constant_s, s.deadband_us, default_threshold_us(widest, noise_sigma_us, k_sigma),
+                   persistence_s, dt, sample_delay=sample_delay, tau_tolerance=TAU_TOLERANCE, skew_tolerance=True)
 
     def reset(self) -> None:
         self._started = False
         self._k = 0
         self.residual_us = [0.0] * N_ROTORS
+        self.bound_us = [0.0] * N_ROTORS
         self._run_s = [0.0] * N_ROTORS
         self._first_s = [0.0] * N_ROTORS
         self._run_peak = [0.0] * N_ROTORS
@@ -170,14 +210,16 @@ class ServoFaultDetector:
                 model.step(cmd, dt)
             return self.flags
         if self.sample_delay == 0:
-            model.step(cmd, dt)
+            self._step_model(cmd, dt)
             ym = model.position
             res = [abs(ym[i] - pos[i]) for i in range(N_ROTORS)]
         else:
             ym = model.position
             res = [abs(ym[i] - pos[i]) for i in range(N_ROTORS)]
-            model.step(cmd, dt)
+            bound = list(self.bound_us)
+            self._step_model(cmd, dt)
         self.residual_us = res
+        bound = self.bound_us if self.sample_delay == 0 else bound
         changed = False
         for i in range(N_ROTORS):
             r = res[i]
@@ -185,7 +227,7 @@ class ServoFaultDetector:
                 if r > self._peak[i]:
                     self._peak[i] = r
                 continue
-            if r > self.threshold_us:
+            if r > self.threshold_us + bound[i]:
                 if self._run_s[i] == 0.0:
                     self._first_s[i], self._run_peak[i] = t, r
                 self._run_s[i] += dt
@@ -201,6 +243,18 @@ class ServoFaultDetector:
         if changed:
             self.flags = tuple(d is not None for d in self._detected)
         return self.flags
+
+    def _step_model(self, cmd, dt: float) -> None:
+        """Advance the model over dt and the mis-model bound R with it (module docstring)."""
+        model = self.model
+        play0, pos0 = list(model.play), list(model.position)
+        model.step(cmd, dt)
+        if self.tau_tolerance == 0.0 and not self.skew_tolerance:
+            return
+        slow, dc, fast = self.bound_gains(dt)
+        for i in range(N_ROTORS):
+            b = model.play[i]
+            self.bound_us[i] = (1.0 - slow) * self.bound_us[i] + dc * abs(b - pos0[i]) + fast * abs(b - play0[i])
 
     def run(self, t_s, commands_us, positions_us) -> list[FaultEvent]:
         """Replay a log from a fresh state: t_s (N,), commands and positions (N, 4) in us.

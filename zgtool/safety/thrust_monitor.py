@@ -5,6 +5,15 @@ measured servo positions through the static curve; the residuals against the acc
 the gyro-derived angular acceleration, low-passed, flag a rotor when they exceed thresholds for
 a persistence time. The rotor is named by the sign pattern of the torque residual: a thrust
 deficit dT at hub (x_i, y_i) gives dM_x = +y_i dT, dM_y = -x_i dT (r x F with F = (0, 0, -T)).
+A loss scales a rotor's thrust, so on a rotor pushing down (negative pitch, the descent's coast)
+the deficit changes sign, and the force and the pattern are read with each thrust's sign.
+
+The measured torques are the rigid body's: M = I dw/dt + w x (I w) (Euler's equations, e.g.
+Goldstein, Classical Mechanics, 3rd ed., sec. 5.6); without the gyroscopic term a vehicle that
+tumbles after a servo fault (5-8 rad/s) shows a torque residual of several N m on no rotor. The
+body-z force model's drag is the vehicle file's: a healthy vehicle whose C_d is off by the
+flight computer's ``drag_uncertainty`` leaves that fraction of the drag as force residual, which
+the force gate allows for (at the coast's 30 m/s, 30 % of the drag is 15 times the gate).
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ class ThrustMonitor:
     FORCE_FRACTION = 0.15
     PERSISTENCE_S = 0.15
 
-    def __init__(self, vehicle, model, dt: float):
+    def __init__(self, vehicle, model, dt: float, drag_uncertainty: float = 0.0):
         af = vehicle.airframe
         self.plant = model.plant
         self.dt = dt
@@ -32,6 +41,7 @@ class ThrustMonitor:
         self.torque_threshold = self.FORCE_FRACTION * hover * min(af.arm_x_m, af.arm_y_m)
         self.arms = (af.arm_x_m, af.arm_y_m)
         self.stand_density = vehicle.thrust_curve.stand_air_density_kg_m3
+        self.drag_uncertainty = drag_uncertainty
         self.residual = [0.0, 0.0, 0.0]
         self.prev_gyro = None
         self.exceed_s = 0.0
@@ -44,22 +54,27 @@ class ThrustMonitor:
             return None
         ratio = air_density(altitude_m) / self.stand_density
         thrusts = [curve_lookup(self.plant, s)[0] * ratio for s in servo_pos_us]
-        fz_pred = drag_z_n - sum(thrusts)
+        total = sum(thrusts)
+        fz_pred = drag_z_n - total
         mx_pred = sum(-ROTOR_SIGNS[i][1] * self.arms[1] * thrusts[i] for i in range(4))
         my_pred = sum(ROTOR_SIGNS[i][0] * self.arms[0] * thrusts[i] for i in range(4))
-        mx = self.inertia[0] * (gyro[0] - self.prev_gyro[0]) / self.dt
-        my = self.inertia[1] * (gyro[1] - self.prev_gyro[1]) / self.dt
+        ix, iy, iz = self.inertia
+        p, q, r = gyro
+        mx = ix * (p - self.prev_gyro[0]) / self.dt - (iy - iz) * q * r
+        my = iy * (q - self.prev_gyro[1]) / self.dt - (iz - ix) * r * p
         self.prev_gyro = tuple(gyro)
         raw = (mx - mx_pred, my - my_pred, self.mass * accel_z - fz_pred)
         for k in range(3):
             self.residual[k] += self.alpha * (raw[k] - self.residual[k])
         dmx, dmy, dfz = self.residual
-        if dfz < self.force_threshold or math.hypot(dmx, dmy) < self.torque_threshold:
+        gate = self.force_threshold + self.drag_uncertainty * abs(drag_z_n)
+        if math.copysign(1.0, total) * dfz < gate or math.hypot(dmx, dmy) < self.torque_threshold:
             self.exceed_s = 0.0
             return None
         self.exceed_s += self.dt
         if self.flagged or self.exceed_s < self.PERSISTENCE_S:
             return None
         self.flagged = True
-        # deficit dT > 0 at rotor i: dMx = +sy*ay*dT, dMy = -sx*ax*dT
-        return 1 + max(range(4), key=lambda i: ROTOR_SIGNS[i][1] * dmx - ROTOR_SIGNS[i][0] * dmy)
+        # deficit dT at rotor i (of its thrust's sign): dMx = +sy*ay*dT, dMy = -sx*ax*dT
+        return 1 + max(range(4), key=lambda i: math.copysign(1.0, thrusts[i])
+                       * (ROTOR_SIGNS[i][1] * dmx - ROTOR_SIGNS[i][0] * dmy))

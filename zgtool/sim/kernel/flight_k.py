@@ -128,7 +128,7 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
             fs[FS.FC_FLAG + i] = flags[i]
     mode = int(fs[FS.MODE])
     if fp[FP.M_ON] != 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING or mode == HOLD
-                               or mode == ABORT):
+                               or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
         rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
                                     m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, m, density))
         if rotor != 0:

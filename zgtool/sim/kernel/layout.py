@@ -59,8 +59,10 @@ FP = _layout("FP", [
     ("E_Q", 3), ("E_RACC", 1), ("E_THRUST_SIGMA", 1),
     # servo fault detector
     ("D_ON", 1), ("D_GAIN", 1), ("D_HALF", 1), ("D_THRESHOLD", 1), ("D_PERSIST", 1), ("D_DELAY", 1),
+    ("D_BOUND_ON", 1), ("D_C_SLOW", 1), ("D_DC", 1), ("D_C_FAST", 1),
     # rotor thrust monitor
-    ("M_ON", 1), ("M_ALPHA", 1), ("M_IXX", 1), ("M_IYY", 1), ("M_F_THRESHOLD", 1), ("M_T_THRESHOLD", 1),
+    ("M_ON", 1), ("M_ALPHA", 1), ("M_IXX", 1), ("M_IYY", 1), ("M_IZZ", 1), ("M_F_THRESHOLD", 1), ("M_T_THRESHOLD", 1),
+    ("M_DRAG_UNC", 1),
     # geofence
     ("G_RADIUS", 1), ("G_CEILING", 1), ("G_FLOOR", 1), ("G_MARGIN", 1), ("G_CONE0", 1), ("G_SLOPE", 1),
     ("G_G", 1), ("G_K_CLIMB", 1), ("G_K_FALL", 1), ("G_C_HORIZONTAL", 1),
@@ -75,7 +77,7 @@ FS = _layout("FS", [
     ("E_X", 3), ("E_P", 9),
     ("BIAS_N", 1), ("BIAS_SUM", 3), ("PBIAS_N", 1), ("PBIAS_SUM", 3),
     ("LAST_CMD", 4), ("FC_FLAG", 4),
-    ("D_STARTED", 1), ("D_PLAY", 4), ("D_POS", 4), ("D_RUN", 4), ("D_FIRST", 4), ("D_DETECTED", 4),
+    ("D_STARTED", 1), ("D_PLAY", 4), ("D_POS", 4), ("D_RUN", 4), ("D_FIRST", 4), ("D_DETECTED", 4), ("D_BOUND", 4),
     ("D_K", 1),
     ("M_RES", 3), ("M_PREV_GYRO", 3), ("M_HAS_PREV", 1), ("M_EXCEED", 1), ("M_FLAGGED", 1),
     # event counters (rows used in the event arrays)

@@ -89,10 +89,12 @@ def _safety_params(fp: np.ndarray, fc) -> None:
         fp[[FP.D_ON, FP.D_GAIN, FP.D_HALF, FP.D_THRESHOLD, FP.D_PERSIST]] = (
             1.0, lag_gain(det.dt, det.model.time_constant_s), det.model.half_band_us, det.threshold_us,
             det.persistence_s)
+        fp[FP.D_BOUND_ON] = det.tau_tolerance != 0.0 or det.skew_tolerance
+        fp[[FP.D_C_SLOW, FP.D_DC, FP.D_C_FAST]] = det.bound_gains(det.dt)
     mon = fc.thrust_monitor
     if mon is not None:
-        fp[[FP.M_ON, FP.M_ALPHA, FP.M_IXX, FP.M_IYY, FP.M_F_THRESHOLD, FP.M_T_THRESHOLD]] = (
-            1.0, mon.alpha, mon.inertia[0], mon.inertia[1], mon.force_threshold, mon.torque_threshold)
+        fp[[FP.M_ON, FP.M_ALPHA, FP.M_IXX, FP.M_IYY, FP.M_IZZ, FP.M_F_THRESHOLD, FP.M_T_THRESHOLD, FP.M_DRAG_UNC]] = (
+            1.0, mon.alpha, *mon.inertia, mon.force_threshold, mon.torque_threshold, mon.drag_uncertainty)
         if (mon.dt, mon.mass, mon.arms, mon.stand_density) != (fc.dt, fc.mass, (fc.vehicle.airframe.arm_x_m,
                                                                               fc.vehicle.airframe.arm_y_m),
                                                              fc.vehicle.thrust_curve.stand_air_density_kg_m3):

@@ -117,15 +117,19 @@ def detector_step(fp, fs, cmd, pos, flags):
             flags[i] = fs[FS.D_DETECTED + i]
         return
     for i in range(4):
-        b = _play_step_k(cmd[i], fs[FS.D_PLAY + i], half)
+        b0 = fs[FS.D_PLAY + i]
+        b = _play_step_k(cmd[i], b0, half)
         fs[FS.D_PLAY + i] = b
         y = fs[FS.D_POS + i]
         fs[FS.D_POS + i] = _lag_step_k(y, b, gain)
+        if fp[FP.D_BOUND_ON] != 0.0:   # ServoFaultDetector._step_model: the mis-model bound R
+            fs[FS.D_BOUND + i] = ((1.0 - fp[FP.D_C_SLOW]) * fs[FS.D_BOUND + i] + fp[FP.D_DC] * abs(b - y)
+                                  + fp[FP.D_C_FAST] * abs(b - b0))
     for i in range(4):
         if fs[FS.D_DETECTED + i] != 0.0:
             continue
         r = abs(fs[FS.D_POS + i] - pos[i])
-        if r > fp[FP.D_THRESHOLD]:
+        if r > fp[FP.D_THRESHOLD] + fs[FS.D_BOUND + i]:
             fs[FS.D_RUN + i] += dt
             if fs[FS.D_RUN + i] >= fp[FP.D_PERSIST] - 1e-9 * dt:
                 fs[FS.D_DETECTED + i] = 1.0
@@ -155,8 +159,10 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
         my_pred += _SX[i] * ax * thrust
     fz_pred = drag_z_n - total
     dt = fp[FP.DT]
-    mx = fp[FP.M_IXX] * (gyro[0] - fs[FS.M_PREV_GYRO]) / dt
-    my = fp[FP.M_IYY] * (gyro[1] - fs[FS.M_PREV_GYRO + 1]) / dt
+    ix, iy, iz = fp[FP.M_IXX], fp[FP.M_IYY], fp[FP.M_IZZ]
+    p, q, r = gyro[0], gyro[1], gyro[2]
+    mx = ix * (p - fs[FS.M_PREV_GYRO]) / dt - (iy - iz) * q * r
+    my = iy * (q - fs[FS.M_PREV_GYRO + 1]) / dt - (iz - ix) * r * p
     for k in range(3):
         fs[FS.M_PREV_GYRO + k] = gyro[k]
     raw = (mx - mx_pred, my - my_pred, fp[FP.MASS] * accel_z - fz_pred)
@@ -164,7 +170,8 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
     for k in range(3):
         fs[FS.M_RES + k] += alpha * (raw[k] - fs[FS.M_RES + k])
     dmx, dmy, dfz = fs[FS.M_RES], fs[FS.M_RES + 1], fs[FS.M_RES + 2]
-    if dfz < fp[FP.M_F_THRESHOLD] or math.hypot(dmx, dmy) < fp[FP.M_T_THRESHOLD]:
+    gate = fp[FP.M_F_THRESHOLD] + fp[FP.M_DRAG_UNC] * abs(drag_z_n)
+    if math.copysign(1.0, total) * dfz < gate or math.hypot(dmx, dmy) < fp[FP.M_T_THRESHOLD]:
         fs[FS.M_EXCEED] = 0.0
         return 0
     fs[FS.M_EXCEED] += dt
@@ -173,7 +180,8 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
     fs[FS.M_FLAGGED] = 1.0
     best, best_i = -math.inf, 0
     for i in range(4):
-        score = _SY[i] * dmx - _SX[i] * dmy
+        thrust = _lookup_k(ftt, fpv[_P_LO], fpv[_P_STEP], servo_pos[i]) * ratio
+        score = math.copysign(1.0, thrust) * (_SY[i] * dmx - _SX[i] * dmy)
         if score > best:
             best, best_i = score, i
     return best_i + 1
