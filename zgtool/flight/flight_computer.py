@@ -206,7 +206,7 @@ class FlightComputer:
         # the critical test keeps CRITICAL_MARGIN_M in hand for what its ballistic model leaves
         # out (gusts, estimator error), as zgtool.safety.geofence asks
         self.geofence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
-        self.thrust_monitor = None if model.fixed_pitch else ThrustMonitor(vehicle, model, dt, DRAG_UNCERTAINTY)
+        self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
         self.compensator = ServoCompensator(0.0 if model.fixed_pitch else tau, actuator.deadband_us, dt,
                                             vehicle.servo.neutral_us, gains.servo_lead_hz)
@@ -267,7 +267,10 @@ class FlightComputer:
             self.servo_flags = flags
         if self.thrust_monitor is not None and self.mission.mode in FLYING and alt > ESTIMATOR_CLEAR_M:
             # (clear of the ground: its reaction is a force the monitor's model does not have)
-            rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))
+            # the drag as the model estimator knows it, and what it does not know (2 sigma) as tolerance
+            drag, est = self._coast_drag_n(m, density), self.model_estimator
+            rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, drag * (1.0 + est.drag_error),
+                                             2.0 * est.sigma()[0] * abs(drag))
             if rotor is not None:
                 self.faults_detected.append((rotor, t))
                 self.mission.abort(t, f"thrust fault on rotor {rotor}")

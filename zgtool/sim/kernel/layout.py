@@ -62,7 +62,7 @@ FP = _layout("FP", [
     ("D_BOUND_ON", 1), ("D_C_SLOW", 1), ("D_DC", 1), ("D_C_FAST", 1),
     # rotor thrust monitor
     ("M_ON", 1), ("M_ALPHA", 1), ("M_IXX", 1), ("M_IYY", 1), ("M_IZZ", 1), ("M_F_THRESHOLD", 1), ("M_T_THRESHOLD", 1),
-    ("M_DRAG_UNC", 1),
+
     # geofence
     ("G_RADIUS", 1), ("G_CEILING", 1), ("G_FLOOR", 1), ("G_MARGIN", 1), ("G_CONE0", 1), ("G_SLOPE", 1),
     ("G_G", 1), ("G_K_CLIMB", 1), ("G_K_FALL", 1), ("G_C_HORIZONTAL", 1),

@@ -93,8 +93,8 @@ def _safety_params(fp: np.ndarray, fc) -> None:
         fp[[FP.D_C_SLOW, FP.D_DC, FP.D_C_FAST]] = det.bound_gains(det.dt)
     mon = fc.thrust_monitor
     if mon is not None:
-        fp[[FP.M_ON, FP.M_ALPHA, FP.M_IXX, FP.M_IYY, FP.M_IZZ, FP.M_F_THRESHOLD, FP.M_T_THRESHOLD, FP.M_DRAG_UNC]] = (
-            1.0, mon.alpha, *mon.inertia, mon.force_threshold, mon.torque_threshold, mon.drag_uncertainty)
+        fp[[FP.M_ON, FP.M_ALPHA, FP.M_IXX, FP.M_IYY, FP.M_IZZ, FP.M_F_THRESHOLD, FP.M_T_THRESHOLD]] = (
+            1.0, mon.alpha, *mon.inertia, mon.force_threshold, mon.torque_threshold)
         if (mon.dt, mon.mass, mon.arms, mon.stand_density) != (fc.dt, fc.mass, (fc.vehicle.airframe.arm_x_m,
                                                                               fc.vehicle.airframe.arm_y_m),
                                                              fc.vehicle.thrust_curve.stand_air_density_kg_m3):
