@@ -211,3 +211,63 @@ def test_refuses_bad_logs_and_parameters():
         ServoFaultDetector(TAU, DB, 0.0, 0.02, DT)
     ev = FaultEvent(2, 1.5, 1.48, 30.0)
     assert ev.to_dict() == {"rotor": 2, "detected_s": 1.5, "first_exceed_s": 1.48, "peak_residual_us": 30.0}
+
+
+def _tolerant(sigma=SIGMA):
+    """The flight computer's detector (from_vehicle's tolerances) on the synthetic servo."""
+    from zgtool.safety.fault_detector import DEADBAND_TOLERANCE, TAU_TOLERANCE
+
+    theta = default_threshold_us(DB * (1.0 + DEADBAND_TOLERANCE), sigma)
+    return ServoFaultDetector(TAU, DB, theta, PERSIST_S, DT, tau_tolerance=TAU_TOLERANCE, skew_tolerance=True)
+
+
+def _healthy(cmd, tau, db, late, rng, sigma=SIGMA):
+    """Positions of four healthy servos of lag tau and band db, each command one sample late if ``late``."""
+    servo = ServoModel(tau, db, cmd[0])
+    pos = np.empty_like(cmd)
+    for k in range(len(cmd)):
+        pos[k] = servo.step(cmd[max(k - 1, 0)] if late else cmd[k], DT)
+    return pos + rng.normal(0.0, sigma, pos.shape)
+
+
+@pytest.mark.parametrize("tau, db, late", [(0.7 * TAU, DB, False), (1.3 * TAU, DB, False), (TAU, DB, True),
+                                           (1.3 * TAU, DB, True), (TAU, 3.0 * DB, False)])
+def test_a_healthy_servo_off_the_model_within_the_tolerances_is_not_flagged(tau, db, late, rng):
+    # 60 s of full-range steps (up to 800 us): the exact model's 5 us threshold flags every one
+    # of these healthy servos; the tolerant detector none.
+    n = int(60 / DT)
+    t = np.arange(n) * DT
+    cmd = _random_commands(n, rng)
+    pos = _healthy(cmd, tau, db, late, rng)
+    assert _detector().run(t, cmd, pos) != []
+    assert _tolerant().run(t, cmd, pos) == []
+
+
+@pytest.mark.parametrize("tau, late", [(0.7 * TAU, True), (1.3 * TAU, True), (1.3 * TAU, False)])
+def test_the_bound_covers_the_residual_of_a_mis_modelled_lag(tau, late, rng):
+    # Noise-free, same band: R is an exact bound of |y_model - y_true| (the module's recursion),
+    # and not a loose one: its peak is within 3x the residual's (it takes the larger of the two
+    # gain errors, the 30 % faster servo's 43 % against the slower's 23 %, so a slow one sees ~2x).
+    n = int(20 / DT)
+    cmd = _random_commands(n, rng)
+    pos = _healthy(cmd, tau, DB, late, rng, sigma=0.0)
+    det = _tolerant(sigma=0.0)
+    bound = np.empty_like(cmd)
+    for k in range(n):
+        det.step(cmd[k], pos[k])
+        bound[k] = det.bound_us
+    det2 = _tolerant(sigma=0.0)
+    det2.run(np.arange(n) * DT, cmd, pos)
+    res = det2.residuals_us_
+    assert np.all(res <= bound + 1e-9)
+    assert res.max() > bound.max() / 3.0
+
+
+@pytest.mark.parametrize("fault", ["stuck", "runaway", "slow"])
+def test_the_tolerant_detector_still_flags_each_fault(fault, rng):
+    # A 40 us step the faulty servo does not follow: the residual leaves the healthy band within
+    # a few lag time constants (stuck: 37.5 us against a 10 us threshold plus at most 0.3 x 37.5/e).
+    t, cmd, pos, k_f = _scenario(fault, rng)
+    events = _tolerant().run(t, cmd, pos)
+    assert [e.rotor for e in events] == [3]
+    assert events[0].detected_s - t[k_f] < 0.2

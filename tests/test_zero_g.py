@@ -252,3 +252,33 @@ def test_simulate_budget_cli_writes_the_table_as_json(tmp_path):
     assert d["largest"] in CONTRIBUTORS and "largest contributor" in out.output
     # the reference mission's residual is what simulate reports as its true best 4 s level
     assert d["best_level_g"] <= 5e-4
+
+
+def test_the_observer_holds_the_window_in_gusts(reference_vehicle):
+    # 0.3 m/s gusts (the Monte Carlo's calm day), no mean wind: with the disturbance observer the
+    # true level holds 1e-3 g for the required 4 s on each of these seeds (5.2-6.8 s measured),
+    # without it (the PI alone, the estimator learning in the coast) for under 3 s.
+    from zgtool.sim.run import fly
+
+    gains = resolve_gains(reference_vehicle)
+    assert gains.observer_hz > 0.0
+    cfg = SimConfig(gust_sigma_mps=0.3)
+    for seed in range(3):
+        on = fly(reference_vehicle, gains, cfg, seed=seed).score_true.longest_window_s
+        off = fly(reference_vehicle, dataclasses.replace(gains, observer_hz=0.0), cfg, seed=seed).score_true
+        assert on >= 4.0 > 3.0 > off.longest_window_s
+
+
+@pytest.mark.parametrize("effect", [{"servo_lag": {"time_constant_s": 0.11}},     # +47 % on 0.075 s
+                                    {"actuator_delay": {"delay_s": 0.004}},
+                                    {"servo_deadband": {"deadband_us": 14.0}}])
+def test_healthy_servos_off_the_vehicle_file_fly_the_mission(reference_vehicle, effect):
+    # Servos within the tolerances the flight software is designed for (a slower lag, a sample of
+    # delay, a worn backlash) neither trip the fault detector nor lose the coast or the apex.
+    from zgtool.sim.run import fly
+
+    truth = dataclasses.replace(reference_vehicle, effects=effect)
+    result = fly(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), seed=0, truth=truth)
+    assert result.outcome.exit_status == "completed"
+    assert not result.outcome.faults
+    assert result.score_true.longest_window_s >= 4.0
