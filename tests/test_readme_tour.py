@@ -25,15 +25,15 @@ QUOTED = [
     ("zgtool sysid servo", "0.07494"),
     ("zgtool sysid servo", "5.004"),
     ("zgtool tune", "2.12"),
-    ("zgtool tune", "61.3"),
-    ("zgtool simulate --out reports/mission", "6.928"),
-    ("zgtool simulate --out reports/mission", "118.44"),
-    ("zgtool simulate --fault 2:stuck@7", "27.2 m/s"),
-    ("zgtool simulate --fault 2:stuck@7", "85.9"),
-    ("zgtool report reports/mission", "0.000236"),
+    ("zgtool tune", "103"),
+    ("zgtool simulate --out reports/mission", "6.904"),
+    ("zgtool simulate --out reports/mission", "117.76"),
+    ("zgtool simulate --fault 2:stuck@7", "27.4 m/s"),
+    ("zgtool simulate --fault 2:stuck@7", "85.8"),
+    ("zgtool report reports/mission", "0.000361"),
     ("zgtool report data/freefall", "0.614"),
     ("zgtool diagnose", "1.601"),
-    ("zgtool diagnose", "0.2482"),
+    ("zgtool diagnose", "0.2474"),
 ]
 
 

@@ -1,5 +1,5 @@
-"""Figures of `zgtool tune`: Bode plots of each open loop with its margins marked, and the linear
-model's step responses of roll angle and roll rate."""
+"""Figures of `zgtool tune`: Bode plots of each open loop with its margins marked, the linear
+model's step responses of roll angle and roll rate, and the 0-g loop's bandwidth trade."""
 
 from __future__ import annotations
 
@@ -71,12 +71,51 @@ def step_figure(result, nonlinear=None) -> Figure:
     return fig
 
 
+def zero_g_trade_figure(design) -> Figure:
+    """The 0-g trade (zgtool.tuning.zero_g): the predicted level at the window's edge against the
+    accelerometer filter, best over the integral-gain ladder, one line per (servo lead, observer),
+    and the chosen design's parts."""
+    fig = new_figure(7, 6)
+    a1, a2 = fig.subplots(2, 1)
+    keys = sorted({(c.lead_hz, c.observer_hz) for c in design.candidates})
+    leads = sorted({k[0] for k in keys})
+    observers = sorted({k[1] for k in keys})
+    styles = ("s:", "^--", "v-.", "o-", "D-")
+    for lead, obs in keys:
+        best = {}
+        for c in design.candidates:
+            if (c.lead_hz, c.observer_hz) == (lead, obs) and c.level_g < best.get(c.filter_hz, math.inf):
+                best[c.filter_hz] = c.level_g
+        f = sorted(best)
+        label = f"lead {lead:g} Hz, " + ("no observer" if obs == 0 else f"observer {obs:g} Hz")
+        a1.loglog(f, [best[x] for x in f], styles[observers.index(obs) % len(styles)], ms=3,
+                  color=f"C{leads.index(lead)}", label=label)
+    ch = design.chosen
+    a1.loglog([ch.filter_hz], [ch.level_g], "k*", ms=12, label="chosen")
+    a1.set_xlabel("accelerometer filter (Hz)")
+    a1.set_ylabel("predicted rms level (g)")
+    a1.set_title(f"0-g loop trade, {design.sensor} ({design.sensor_density_mps2_rthz * 1e6 / 9.80665:.0f} ug/rtHz), "
+                 f"at {design.window_edge_speed_mps:.1f} m/s")
+    a1.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7)
+    parts = (("sensor", ch.sensor_g), ("PWM", ch.quantization_g), ("nav. velocity", ch.feedforward_g),
+             ("gusts", ch.gust_g))
+    a2.bar([p[0] for p in parts], [p[1] for p in parts])
+    a2.set_ylabel("chosen design's parts (g rms)")
+    a2.set_title(f"chosen: lead {ch.lead_hz:g} Hz, filter {ch.filter_hz:g} Hz, observer {ch.observer_hz:g} Hz, "
+                 f"ki {ch.gains.ki:.3g} 1/s")
+    for ax in (a1, a2):
+        ax.grid(True, which="both", alpha=0.3)
+    return fig
+
+
 def tune_figures(result, nonlinear=None) -> dict[str, Figure]:
     """Every figure of a tuning by file name: the Bode plot of each loop and the roll step
     (with ``nonlinear`` = (t, roll / step) from the nonlinear plant drawn over it if given)."""
     figures = {f"bode_{k.replace('.', '_')}.png": bode_figure(k, result.linear[k][0], rep)
                for k, rep in result.loops.items()}
     figures["step_roll.png"] = step_figure(result, nonlinear)
+    if result.zero_g is not None:
+        figures["zero_g_trade.png"] = zero_g_trade_figure(result.zero_g)
     return figures
 
 
