@@ -267,10 +267,9 @@ class FlightComputer:
             self.servo_flags = flags
         if self.thrust_monitor is not None and self.mission.mode in FLYING and alt > ESTIMATOR_CLEAR_M:
             # (clear of the ground: its reaction is a force the monitor's model does not have)
-            # the drag as the model estimator knows it, and what it does not know (2 sigma) as tolerance
-            drag, est = self._coast_drag_n(m, density), self.model_estimator
-            rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, drag * (1.0 + est.drag_error),
-                                             2.0 * est.sigma()[0] * abs(drag))
+            # the vehicle file's drag, not the model estimator's: that one learns a lost rotor's
+            # thrust as drag within a fraction of a second and would hide the loss from the monitor
+            rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))
             if rotor is not None:
                 self.faults_detected.append((rotor, t))
                 self.mission.abort(t, f"thrust fault on rotor {rotor}")

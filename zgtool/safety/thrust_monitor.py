@@ -10,11 +10,7 @@ the deficit changes sign, and the force and the pattern are read with each thrus
 
 The measured torques are the rigid body's: M = I dw/dt + w x (I w) (Euler's equations, e.g.
 Goldstein, Classical Mechanics, 3rd ed., sec. 5.6); without the gyroscopic term a vehicle that
-tumbles after a servo fault (5-8 rad/s) shows a torque residual of several N m on no rotor. The
-body-z force model's drag is the flight computer's best (its model estimator's): a healthy
-vehicle whose C_d is off by what that estimate still does not know leaves that much drag as force
-residual, which the force gate allows for (``drag_tolerance_n``: at the braking's 37 m/s the
-prior 30 % of the drag would be 20 times the gate; the boost's estimate, 2 x 3 %, four times).
+tumbles after a servo fault (5-8 rad/s) shows a torque residual of several N m on no rotor.
 """
 
 from __future__ import annotations
@@ -47,10 +43,8 @@ class ThrustMonitor:
         self.exceed_s = 0.0
         self.flagged = False
 
-    def step(self, altitude_m: float, servo_pos_us, accel_z: float, gyro, drag_z_n: float,
-             drag_tolerance_n: float = 0.0) -> int | None:
-        """Feed one controller tick; returns the rotor (1-4) once when a thrust fault is flagged.
-        ``drag_tolerance_n``: how far the drag model may be off (N), added to the force gate."""
+    def step(self, altitude_m: float, servo_pos_us, accel_z: float, gyro, drag_z_n: float) -> int | None:
+        """Feed one controller tick; returns the rotor (1-4) once when a thrust fault is flagged."""
         if self.prev_gyro is None:
             self.prev_gyro = tuple(gyro)
             return None
@@ -69,8 +63,7 @@ class ThrustMonitor:
         for k in range(3):
             self.residual[k] += self.alpha * (raw[k] - self.residual[k])
         dmx, dmy, dfz = self.residual
-        gate = self.force_threshold + drag_tolerance_n
-        if math.copysign(1.0, total) * dfz < gate or math.hypot(dmx, dmy) < self.torque_threshold:
+        if math.copysign(1.0, total) * dfz < self.force_threshold or math.hypot(dmx, dmy) < self.torque_threshold:
             self.exceed_s = 0.0
             return None
         self.exceed_s += self.dt

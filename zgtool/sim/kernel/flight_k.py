@@ -129,10 +129,8 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
     mode = int(fs[FS.MODE])
     if fp[FP.M_ON] != 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING or mode == HOLD
                                or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
-        drag = _coast_drag_n(fp, m, density)
         rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
-                                    m[M_GYRO:M_GYRO + 3], drag * (1.0 + fs[FS.E_X]),
-                                    2.0 * math.sqrt(max(fs[FS.E_P], 0.0)) * abs(drag))
+                                    m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, m, density))
         if rotor != 0:
             _record_fault(fs, faults, rotor, t)
             abort(fs, ev, t, REASON_THRUST, float(rotor))

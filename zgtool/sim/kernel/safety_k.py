@@ -142,7 +142,7 @@ def detector_step(fp, fs, cmd, pos, flags):
 # --- rotor thrust monitor (ThrustMonitor) -------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, drag_z_n, drag_tolerance_n):
+def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, drag_z_n):
     """ThrustMonitor.step: the rotor (1-4) once a thrust fault is flagged, else 0."""
     if fs[FS.M_HAS_PREV] == 0.0:
         fs[FS.M_HAS_PREV] = 1.0
@@ -170,8 +170,7 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
     for k in range(3):
         fs[FS.M_RES + k] += alpha * (raw[k] - fs[FS.M_RES + k])
     dmx, dmy, dfz = fs[FS.M_RES], fs[FS.M_RES + 1], fs[FS.M_RES + 2]
-    gate = fp[FP.M_F_THRESHOLD] + drag_tolerance_n
-    if math.copysign(1.0, total) * dfz < gate or math.hypot(dmx, dmy) < fp[FP.M_T_THRESHOLD]:
+    if math.copysign(1.0, total) * dfz < fp[FP.M_F_THRESHOLD] or math.hypot(dmx, dmy) < fp[FP.M_T_THRESHOLD]:
         fs[FS.M_EXCEED] = 0.0
         return 0
     fs[FS.M_EXCEED] += dt
