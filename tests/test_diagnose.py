@@ -26,11 +26,14 @@ CASES = {
     "body_drag": ({"body_drag": {"drag_coefficient_factor": 1.6}}, "drag_coefficient_factor", 1.6, 0.02),
     "rotor_inflow": ({"rotor_inflow": {"climb_slope_n_per_mps": 0.6}}, "climb_slope_n_per_mps", 0.6, 0.1),
     "accel_bias": ({"accel_bias": {"bias_z_mps2": 0.25}}, "bias_z_mps2", 0.25, 0.10),
-    # 0.1 s: +33 % on the vehicle file's 0.075 s, at the edge of the +-30 % the tuner holds margins
-    # for; with 0.11 s the 0-g loop designed for the payload sensor loses the mission (terminated).
+    # 0.1 s: +33 % on the vehicle file's 0.075 s, at the edge of the +-30 % the tuner holds margins for
     "servo_lag": ({"servo_lag": {"time_constant_s": 0.10}}, "time_constant_s", 0.10, 0.03),
-    "actuator_delay": ({"actuator_delay": {"delay_s": 0.024}}, "delay_s", 0.024, 0.1),
-    "servo_deadband": ({"servo_deadband": {"deadband_us": 12.0}}, "deadband_us", 12.0, 0.1),
+    # 16 ms: an unmodelled 20-24 ms (5-6 control periods) costs the 0-g loop, crossing over at
+    # 17 Hz for the gusts, more phase than it has there, and the mission aborts or is cut
+    "actuator_delay": ({"actuator_delay": {"delay_s": 0.016}}, "delay_s", 0.016, 0.1),
+    # 15 us: on the 0-g loop with the disturbance observer a 12 us band shows in the forces only
+    # at 1.4 noise units (the gap halves from about 2 and up; the floor of these flights is 0.8)
+    "servo_deadband": ({"servo_deadband": {"deadband_us": 15.0}}, "deadband_us", 15.0, 0.1),
 }
 
 #: Foreign labels -> (parameter, plausible interval from the label). Factors, times and widths:
