@@ -35,6 +35,8 @@ class MissionPlan:
     countdown_s: float
     apex_m: float
     park_altitude_m: float
+    #: servo time constant the transitions are planned for: the slowest healthy servo's
+    #: (FlightComputer), so a slow one neither carries the coast over the apex nor brakes late
     servo_tau_s: float
     mass_kg: float
     max_total_thrust_n: float      # at the stand's density
@@ -81,6 +83,11 @@ class MissionLogic:
         if self.mode in ABORTABLE:
             self._enter(t, MissionMode.ABORT)
             self.events[-1] = (t, f"abort: {reason}")
+
+    def brake(self, t: float) -> None:
+        """End the coast now (the flight computer's call: its drift would leave the nominal cone)."""
+        if self.mode == MissionMode.MICROGRAVITY:
+            self._enter(t, MissionMode.BRAKING)
 
     def terminate(self, t: float, reason: str) -> None:
         if self.mode != MissionMode.TERMINATE:

@@ -2,4 +2,4 @@
 cached per vehicle content (zgtool.tuning.defaults), bumped whenever the choice changes so cached
 gains are re-tuned. Its own module, so that reading cached gains imports no python-control."""
 
-DESIGN_REVISION = "zero-g-2"
+DESIGN_REVISION = "zero-g-3"

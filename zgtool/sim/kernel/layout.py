@@ -50,17 +50,19 @@ FP = _layout("FP", [
     # attitude PIDs: six blocks of PID_PARAMS
     ("PID", PID_PARAMS * 6),
     # 0-g specific-force loop
-    ("ZG_KP", 1), ("ZG_KI", 1), ("ZG_KD", 1), ("ZG_ALPHA", 1), ("ZG_ENGAGE_TICKS", 1),
+    ("ZG_KP", 1), ("ZG_KI", 1), ("ZG_KD", 1), ("ZG_ALPHA", 1), ("ZG_ENGAGE_TICKS", 1), ("ZG_BETA", 1),
     # lag and backlash compensator
     ("CMP_TAU", 1), ("CMP_HALF", 1), ("CMP_ALPHA", 1),
     # wind estimator
-    ("W_CDA", 1), ("W_ALPHA", 1), ("W_ALPHA_F", 1), ("DRIFT_CAP", 1),
+    ("W_CDA", 1), ("W_ALPHA", 1), ("W_ALPHA_F", 1), ("DRIFT_ROOM", 1), ("PARK_ROOM", 1), ("WINDOW_EDGE", 1),
     # 0-g model estimator (Kalman): random-walk variances per step, measurement noises
     ("E_Q", 3), ("E_RACC", 1), ("E_THRUST_SIGMA", 1),
     # servo fault detector
     ("D_ON", 1), ("D_GAIN", 1), ("D_HALF", 1), ("D_THRESHOLD", 1), ("D_PERSIST", 1), ("D_DELAY", 1),
+    ("D_BOUND_ON", 1), ("D_C_SLOW", 1), ("D_DC", 1), ("D_C_FAST", 1),
     # rotor thrust monitor
-    ("M_ON", 1), ("M_ALPHA", 1), ("M_IXX", 1), ("M_IYY", 1), ("M_F_THRESHOLD", 1), ("M_T_THRESHOLD", 1),
+    ("M_ON", 1), ("M_ALPHA", 1), ("M_IXX", 1), ("M_IYY", 1), ("M_IZZ", 1), ("M_F_THRESHOLD", 1), ("M_T_THRESHOLD", 1),
+
     # geofence
     ("G_RADIUS", 1), ("G_CEILING", 1), ("G_FLOOR", 1), ("G_MARGIN", 1), ("G_CONE0", 1), ("G_SLOPE", 1),
     ("G_G", 1), ("G_K_CLIMB", 1), ("G_K_FALL", 1), ("G_C_HORIZONTAL", 1),
@@ -69,13 +71,13 @@ FP = _layout("FP", [
 FS = _layout("FS", [
     ("MODE", 1), ("ENTERED", 1), ("SETTLED", 1), ("COMPLETED", 1), ("ABORTED", 1),
     ("PID", PID_STATE * 6), ("ALT_INT", 1),
-    ("ZG_FILT", 1), ("ZG_INT", 1), ("ZG_PREV", 1), ("ZG_ENGAGED", 1), ("ZG_TICKS", 1),
+    ("ZG_FILT", 1), ("ZG_INT", 1), ("ZG_PREV", 1), ("ZG_ENGAGED", 1), ("ZG_TICKS", 1), ("ZG_DIST", 1),
     ("CMP_HAS_PREV", 1), ("CMP_PREV", 4), ("CMP_RATE", 4), ("CMP_DIR", 4),
     ("W_FX", 1), ("W_FY", 1), ("W_N", 1), ("W_E", 1), ("W_SAMPLES", 1),
     ("E_X", 3), ("E_P", 9),
     ("BIAS_N", 1), ("BIAS_SUM", 3), ("PBIAS_N", 1), ("PBIAS_SUM", 3),
     ("LAST_CMD", 4), ("FC_FLAG", 4),
-    ("D_STARTED", 1), ("D_PLAY", 4), ("D_POS", 4), ("D_RUN", 4), ("D_FIRST", 4), ("D_DETECTED", 4),
+    ("D_STARTED", 1), ("D_PLAY", 4), ("D_POS", 4), ("D_RUN", 4), ("D_FIRST", 4), ("D_DETECTED", 4), ("D_BOUND", 4),
     ("D_K", 1),
     ("M_RES", 3), ("M_PREV_GYRO", 3), ("M_HAS_PREV", 1), ("M_EXCEED", 1), ("M_FLAGGED", 1),
     # event counters (rows used in the event arrays)
