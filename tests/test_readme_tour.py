@@ -33,7 +33,7 @@ QUOTED = [
     ("zgtool report reports/mission", "0.000361"),
     ("zgtool report data/freefall", "0.614"),
     ("zgtool diagnose", "1.601"),
-    ("zgtool diagnose", "0.2474"),
+    ("zgtool diagnose", "0.2479 [0.2381"),
 ]
 
 
