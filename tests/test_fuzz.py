@@ -194,10 +194,9 @@ def test_killed_simulate_leaves_the_old_run_or_the_new_one(tmp_path):
     """kill -9 while the new run folder is being written (after 0..4 of its files): the folder
     is the old run, whole, or the new run, whole; the next run removes the dead temporary."""
     out = tmp_path / "run"
-    assert _simulate(out, 0).wait() == 0
+    first, reference = _simulate(out, 0), _simulate(tmp_path / "ref", 1)     # the two cores at once
+    assert first.wait() == 0 and reference.wait() == 0
     old = _folder_hashes(out)
-    assert_new = _simulate(tmp_path / "ref", 1)
-    assert assert_new.wait() == 0
     new = _folder_hashes(tmp_path / "ref")
     assert all(old[k] != new[k] for k in ("flight.csv", "summary.json"))
     for files_written in (0, 2, 4):

@@ -3,11 +3,8 @@
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -51,17 +48,23 @@ def test_every_quoted_figure_is_in_the_readme():
 
 
 @pytest.mark.slow
-def test_the_tour_runs_in_a_plain_folder(tmp_path):
+def test_the_tour_runs_in_a_plain_folder(tmp_path, monkeypatch):
+    """Each tour line is run as the `zgtool` command does (its Typer app, in this process, so
+    the ~2 s start-up of a Python with numpy, scipy and numba is paid once, not 20 times), from
+    a plain folder holding only the shipped data/."""
+    from typer.testing import CliRunner
+
+    from zgtool.cli.main import app
+
     work = tmp_path / "clone"
     work.mkdir()
     shutil.copytree(ROOT / "data", work / "data")
-    env = {**os.environ, "COLUMNS": "100", "PYTHONPATH": str(ROOT)}
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("COLUMNS", "100")
     outputs = {}
     for line in tour_commands():
-        args = line.split()[1:]
-        res = subprocess.run([sys.executable, "-m", "zgtool", *args], cwd=work, env=env, capture_output=True,
-                             text=True, timeout=600)
-        assert res.returncode == 0, (line, res.stderr[-1500:])
+        res = CliRunner().invoke(app, line.split()[1:])
+        assert res.exit_code == 0, (line, res.output[-1500:], res.exception)
         outputs[line] = re.sub(r"\s+", " ", res.stdout)
     for prefix, text in QUOTED:
         printed = " ".join(out for cmd, out in outputs.items() if cmd.startswith(prefix))
