@@ -10,6 +10,18 @@ import numpy as np
 from zgtool.dynamics.model import VehicleModel
 
 
+def grid_index(value: float, lo: float, step: float, last: int) -> tuple[int, float]:
+    """Cell and fraction of ``value`` on the uniform grid lo + k step, k = 0..last, clamped to
+    its ends: plain floats, so the compiled closed loop runs this source as is."""
+    s = (value - lo) / step
+    if s <= 0.0:
+        return 0, 0.0
+    if s >= last:
+        return last - 1, 1.0
+    i = int(s)
+    return i, s - i
+
+
 class ThrustInverter:
     """Static inversion of the thrust curve (seed "System Identification of actuators"): per-rotor
     thrust (N, at the stand density) -> servo command, through a dense table of the same fit the
@@ -33,14 +45,7 @@ class ThrustInverter:
         self.dq_dt = tuple(float(v) for v in dq / np.maximum(dt, 1e-9))
 
     def _index(self, thrust_n: float):
-        s = (thrust_n - self.lo_n) / self.step_n
-        last = len(self.cmd) - 1
-        if s <= 0.0:
-            return 0, 0.0
-        if s >= last:
-            return last - 1, 1.0
-        i = int(s)
-        return i, s - i
+        return grid_index(thrust_n, self.lo_n, self.step_n, len(self.cmd) - 1)
 
     def position(self, thrust_n: float) -> float:
         """Actuator position for a per-rotor thrust: servo us (variable pitch) or rad/s (fixed)."""

@@ -17,6 +17,7 @@ from zgtool.control import mixer
 from zgtool.control import pid
 from zgtool.flight import controller
 from zgtool.flight.controller import ALT_KD_PER_S, ALT_KI_PER_S3, ALT_KP_PER_S2, MAX_CLIMB_ACC_MPS2, SpecificForceLoop
+from zgtool.flight import inversion
 from zgtool.flight.inversion import ServoCompensator
 from zgtool.sim.kernel.layout import FP, FS, PID_PARAMS, PID_STATE
 
@@ -127,15 +128,7 @@ def mix(roll, pitch, yaw, thrust, u_min, u_max, out):
     return level.value
 
 
-@njit(cache=True, error_model="numpy")
-def _index(fp, last, thrust_n):
-    s = (thrust_n - fp[FP.INV_LO_N]) / fp[FP.INV_STEP_N]
-    if s <= 0.0:
-        return 0, 0.0
-    if s >= last:
-        return last - 1, 1.0
-    i = int(s)
-    return i, s - i
+_grid_index = njit(cache=True, error_model="numpy")(inversion.grid_index)
 
 
 @njit(cache=True, error_model="numpy")
@@ -143,7 +136,7 @@ def inverse_position(fp, cmd_table, thrust_n):
     """ThrustInverter.position: servo us (variable pitch) or rotor speed rad/s (fixed)."""
     if fp[FP.FIXED] != 0.0:
         return min(fp[FP.W_MAX], math.sqrt(max(thrust_n, 0.0) / fp[FP.KT]))
-    i, f = _index(fp, cmd_table.shape[0] - 1, thrust_n)
+    i, f = _grid_index(thrust_n, fp[FP.INV_LO_N], fp[FP.INV_STEP_N], cmd_table.shape[0] - 1)
     return cmd_table[i] + f * (cmd_table[i + 1] - cmd_table[i])
 
 
@@ -152,7 +145,7 @@ def yaw_effectiveness(fp, dq_table, thrust_n):
     """ThrustInverter.yaw_effectiveness: dQ/dT (m) at a per-rotor thrust."""
     if fp[FP.FIXED] != 0.0:
         return fp[FP.KQ_FIXED]
-    i, f = _index(fp, dq_table.shape[0] - 1, thrust_n)
+    i, f = _grid_index(thrust_n, fp[FP.INV_LO_N], fp[FP.INV_STEP_N], dq_table.shape[0] - 1)
     return dq_table[i] + f * (dq_table[i + 1] - dq_table[i])
 
 
