@@ -19,6 +19,7 @@ from pathlib import Path
 
 from zgtool.diagnosis.select import diagnose_paths
 from zgtool.vehicle import load_vehicle
+from zgtool.diagnosis.labels import label_parameters as labelled
 
 
 
@@ -34,20 +35,6 @@ def label_text(label: dict) -> str:
     if label["effect"] == "accel_bias":
         return "accel_bias " + ",".join(f"{b:g}" for b in label["extra"]["bias"])
     return label["effect"] + ("" if label["effect"] == "none" else f" {label['value']:g}")
-
-
-def labelled(label: dict) -> dict[str, float]:
-    """The label's true values in diagnose's parameters (README of the folder: factors on the
-    vehicle file's axial C_d and 0.075 s servo constant, us, s, m/s^2, speed fraction per energy_ref_j)."""
-    effect, value = label["effect"], float(label["value"])
-    if effect == "accel_bias":
-        return {f"bias_{a}_mps2": b for a, b in zip("xyz", label["extra"]["bias"])}
-    if effect == "rotor_speed_droop":
-        return {"fraction_per_kj": value / (label["extra"]["energy_ref_j"] / 1000.0)}
-    if effect == "servo_lag":
-        return {"time_constant_s": 0.075 * value}
-    name = {"body_drag": "drag_coefficient_factor", "servo_deadband": "deadband_us", "actuator_delay": "delay_s"}
-    return {name[effect]: value} if effect in name else {}
 
 
 def params_text(params: dict, truth: dict) -> str:

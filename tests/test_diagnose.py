@@ -18,6 +18,7 @@ from typer.testing import CliRunner
 from zgtool.diagnosis.noise import noise_bandwidth_hz, thrust_uncertainty_n, white_density
 from zgtool.diagnosis.select import DETECTION_DELTA_BIC, GAP_MARGIN, Diagnoser, effective_n, lag1
 from zgtool.io.flightlog import FlightLog
+from zgtool.diagnosis.labels import label_parameters as labelled
 
 #: effect -> (the [effects] table flown, the parameter checked, its true value, relative tolerance).
 #: Tolerances: a few times the 95 % interval widths seen on these flights (benchmarks/bench_diagnose.py):
@@ -35,22 +36,6 @@ CASES = {
     # at 1.4 noise units (the gap halves from about 2 and up; the floor of these flights is 0.8)
     "servo_deadband": ({"servo_deadband": {"deadband_us": 15.0}}, "deadband_us", 15.0, 0.1),
 }
-
-def labelled(label: dict) -> dict[str, float]:
-    """The true parameter values a foreign label states, in diagnose's parameters: factors on the
-    vehicle file's values (drag: the axial C_d; servo lag: the reference servo's 0.075 s), widths
-    and delays as given, the accelerometer bias per axis, and the rotor-speed droop as a fraction
-    lost per ``energy_ref_j`` (fraction_per_kj = value / (energy_ref_j / 1000))."""
-    effect, value = label["effect"], float(label["value"])
-    if effect == "accel_bias":
-        return {f"bias_{a}_mps2": b for a, b in zip("xyz", label["extra"]["bias"])}
-    if effect == "rotor_speed_droop":
-        return {"fraction_per_kj": value / (label["extra"]["energy_ref_j"] / 1000.0)}
-    if effect == "servo_lag":
-        return {"time_constant_s": 0.075 * value}
-    name = {"body_drag": "drag_coefficient_factor", "servo_deadband": "deadband_us", "actuator_delay": "delay_s"}
-    return {name[effect]: value} if effect in name else {}
-
 
 #: Effects whose foreign label states no magnitude (``value`` 0): the physically possible range.
 #: Ground effect: Cheeseman & Bennett's strength 1 within a factor 2. Rotor inflow, momentum law:
