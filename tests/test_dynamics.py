@@ -139,3 +139,24 @@ def test_compiled_steppers_match_the_reference_tableaux(plant, name):
         ref = np.asarray(INTEGRATORS[name](derivative, k * 0.004, ref, 0.004, u, plant))
     fast = STEPPERS[name](np.array(x), np.array(u), *plant.packed, 0.004, 5)
     np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-9)
+
+
+def test_a_borrowed_view_is_the_array_itself():
+    # zgtool.borrowed: the compiled loops' owner-less views must read and write the caller's
+    # memory, with its shape and strides (also of a strided slice), and leave it alive after.
+    from numba import njit
+
+    from zgtool.borrowed import borrowed
+
+    @njit
+    def scale_in_place(a, k):
+        v = borrowed(a)
+        for i in range(v.shape[0]):
+            for j in range(v.shape[1]):
+                v[i, j] *= k
+        return v.shape[0] * 1000 + v.strides[1]
+
+    a = np.arange(12.0).reshape(3, 4)
+    col = a[:, ::2]
+    assert scale_in_place(col, 2.0) == 3 * 1000 + 16
+    np.testing.assert_array_equal(a, [[0, 1, 4, 3], [8, 5, 12, 7], [16, 9, 20, 11]])

@@ -160,6 +160,23 @@ def test_monte_carlo_small(vehicle, gains):
     assert s["runs"] == 4 and s["fraction_inside_geofence"] == 1.0
 
 
+def test_monte_carlo_row_durations_are_the_reports(vehicle, gains):
+    # A Monte Carlo row scores only the durations it keeps (zgtool.report.quick); each must be
+    # the full score's own number, to the bit: same conditioning, same window arithmetic. Run 0
+    # of seed 7 is flown again through `fly` (the full MissionResult) with the same draw.
+    from zgtool.sim.montecarlo import _job, fly_jobs, load_dispersions
+
+    job = _job(vehicle, gains, SimConfig(), load_dispersions(), 7, 0, False)
+    (row,) = fly_jobs([job])
+    full = fly(job.build, job.gains, job.config, seed=job.seed, truth=job.truth)
+    i = int(np.argmin(np.abs(np.log(np.asarray(full.score_true.curve_thresholds_g) / 1e-2))))
+    assert row["longest_window_s"] == full.score.longest_window_s
+    assert row["longest_window_true_s"] == full.score_true.longest_window_s
+    assert row["longest_window_true_1e-2g_s"] == full.score_true.curve_longest_s[i]
+    assert row["inside_geofence"] == full.geofence(job.truth)["inside"]
+    assert row["longest_window_true_s"] > 1.0     # a real window, not two zeros agreeing
+
+
 def test_faulted_monte_carlo_stays_inside(vehicle, gains):
     # A small slice of the 200-run faulted Monte Carlo in the closing note: every injected fault
     # (random rotor, kind, time in the flight) is detected, and no run leaves the geofence.

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from zgtool.atmosphere import isa_density, isa_formula
+from zgtool.borrowed import borrowed
 from zgtool.constants import G0
 
 N_STATE = 18
@@ -290,7 +291,14 @@ def rk4_steps(x, u, pv, tt, qt, h, n):
 
 @njit(cache=True, error_model="numpy")
 def rk4_steps_into(x, u, pv, tt, qt, h, n, work):
-    """rk4_steps with the caller's work array (STEP_WORK_ROWS x N_STATE): the compiled loop's form."""
+    """rk4_steps with the caller's work array (STEP_WORK_ROWS x N_STATE): the compiled loop's form.
+    Its arguments are borrowed (zgtool.borrowed: no reference counting down the derivative's calls)."""
+    _steps_rk4(borrowed(x), borrowed(u), borrowed(pv), borrowed(tt), borrowed(qt), h, n, borrowed(work))
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def _steps_rk4(x, u, pv, tt, qt, h, n, work):
     k1, k2, k3, k4, xt = work[0], work[1], work[2], work[3], work[4]
     r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
     for _ in range(n):
@@ -306,7 +314,6 @@ def rk4_steps_into(x, u, pv, tt, qt, h, n, work):
         _derivative_into_k(xt, u, pv, tt, qt, k4, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return x
 
 
 @njit(cache=True, error_model="numpy")
@@ -317,7 +324,13 @@ def bs3_steps(x, u, pv, tt, qt, h, n):
 
 @njit(cache=True, error_model="numpy")
 def bs3_steps_into(x, u, pv, tt, qt, h, n, work):
-    """bs3_steps with the caller's work array (STEP_WORK_ROWS x N_STATE)."""
+    """bs3_steps with the caller's work array (STEP_WORK_ROWS x N_STATE), arguments borrowed."""
+    _steps_bs3(borrowed(x), borrowed(u), borrowed(pv), borrowed(tt), borrowed(qt), h, n, borrowed(work))
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def _steps_bs3(x, u, pv, tt, qt, h, n, work):
     k1, k2, k3, xt = work[0], work[1], work[2], work[4]
     r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
     for _ in range(n):
@@ -330,7 +343,6 @@ def bs3_steps_into(x, u, pv, tt, qt, h, n, work):
         _derivative_into_k(xt, u, pv, tt, qt, k3, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h * (2.0 / 9.0 * k1[j] + 1.0 / 3.0 * k2[j] + 4.0 / 9.0 * k3[j])
-    return x
 
 
 STEPPERS = {"rk4": rk4_steps, "bs3": bs3_steps}

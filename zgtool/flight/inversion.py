@@ -22,6 +22,17 @@ def grid_index(value: float, lo: float, step: float, last: int) -> tuple[int, fl
     return i, s - i
 
 
+def _inverse_tables(curve, lo_n: float, hi_n: float, points: int) -> tuple[float, tuple, tuple]:
+    """(thrust step N, servo command per grid thrust us, dQ/dT per grid thrust m) of the inverse
+    table: a pure function of the curve and the grid, so the curve memoizes it."""
+    grid = np.linspace(lo_n, hi_n, points)
+    cmd = tuple(float(c) for c in curve.command_us(grid))
+    # yaw effectiveness dQ/dT on the same thrust grid (m), sign flips with negative thrust
+    dq = np.asarray(curve.dtorque_dcommand(np.asarray(cmd)), dtype=float)
+    dt = np.asarray(curve.dthrust_dcommand(np.asarray(cmd)), dtype=float)
+    return float(grid[1] - grid[0]), cmd, tuple(float(v) for v in dq / np.maximum(dt, 1e-9))
+
+
 class ThrustInverter:
     """Static inversion of the thrust curve (seed "System Identification of actuators"): per-rotor
     thrust (N, at the stand density) -> servo command, through a dense table of the same fit the
@@ -35,14 +46,9 @@ class ThrustInverter:
             self.w_max = model.max_rotor_speed_radps
             return
         curve = vehicle.thrust_curve.curve
-        grid = np.linspace(self.lo_n, self.hi_n, points)
-        self.step_n = float(grid[1] - grid[0])
-        self.cmd = tuple(float(c) for c in curve.command_us(grid))
+        self.step_n, self.cmd, self.dq_dt = curve.memo(
+            ("inverse", self.lo_n, self.hi_n, points), lambda: _inverse_tables(curve, self.lo_n, self.hi_n, points))
         self.cmd_lo, self.cmd_hi = model.command_lo_us, model.command_hi_us
-        # yaw effectiveness dQ/dT on the same thrust grid (m), sign flips with negative thrust
-        dq = np.asarray(curve.dtorque_dcommand(np.asarray(self.cmd)), dtype=float)
-        dt = np.asarray(curve.dthrust_dcommand(np.asarray(self.cmd)), dtype=float)
-        self.dq_dt = tuple(float(v) for v in dq / np.maximum(dt, 1e-9))
 
     def _index(self, thrust_n: float):
         return grid_index(thrust_n, self.lo_n, self.step_n, len(self.cmd) - 1)

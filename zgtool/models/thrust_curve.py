@@ -53,6 +53,15 @@ class ThrustCurveFit:
         object.__setattr__(self, "_grid", grid)
         object.__setattr__(self, "_grid_thrust", thrust)
         object.__setattr__(self, "_grid_thrust_list", thrust.tolist())   # for the float fast path
+        object.__setattr__(self, "_memo", {})
+
+    def memo(self, key, make):
+        """``make()``, computed once per ``key`` for this fit (which never changes): the dense
+        tables that every dispersed build of one vehicle shares (a Monte Carlo builds two
+        models and an inverter per run from the same curve)."""
+        if key not in self._memo:
+            self._memo[key] = make()
+        return self._memo[key]
 
     # -------------------------------------------------------------------------------- evaluation
     def _clip(self, command_us):
@@ -122,7 +131,10 @@ class ThrustCurveFit:
 
     def table(self, n: int = 2001):
         """``(cmd_us, thrust_n, torque_nm)`` on a uniform grid over the invertible range."""
-        cmd = np.linspace(*self.invertible_range_us, int(n))
+        return self.memo(("table", int(n)), lambda: _read_only(self._table(int(n))))
+
+    def _table(self, n: int):
+        cmd = np.linspace(*self.invertible_range_us, n)
         return cmd, np.asarray(self.thrust_fit(cmd)), np.asarray(self._need_torque()(cmd))
 
     def inverse_table(self, n: int | None = None):
@@ -232,3 +244,10 @@ def invertible_range(model, command_range_us, rmse_n: float, source: str = "<arr
         f"curve ({getattr(model, 'name', model)}) spans {span_us:.0f} us of {hi - lo:.0f} us and rises "
         f"{rise_n:.3g} N against a residual RMS of {rmse_n:.3g} N (needs {MIN_RANGE_FRACTION:.0%} of the "
         f"range and {MIN_RISE_RMSE:g} RMS); is the thrust sign or the command column wrong?")
+
+
+def _read_only(arrays: tuple) -> tuple:
+    """The arrays, marked read-only (they are shared by every caller of a memoized table)."""
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays

@@ -292,7 +292,7 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_M
     if lowpass_hz < 0 or lowpass_hz >= fs / 2:
         raise ZgtoolError(f"lowpass_hz: {lowpass_hz} Hz must be positive and under the Nyquist "
                           f"frequency {fs / 2:.4g} Hz (0 disables the filter)")
-    sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs, output="sos")
+    sos = _lowpass_sos(float(lowpass_hz), float(fs))
     parts, unscored = [], []
     for a, b in bounds:
         seg = _filter_segment(t[a:b], acc[a:b], step, sos)
@@ -316,6 +316,18 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_M
     return Conditioned(t_out, raw, filt, bool(res), fs, segs, gaps, float(max_gap_s), tuple(unscored))
 
 
+def _lowpass_sos(lowpass_hz: float, fs_hz: float) -> np.ndarray:
+    """The Butterworth low-pass of the score (second-order sections), designed once per cutoff
+    and rate (a Monte Carlo conditions hundreds of flights at one rate); a copy, as scipy's
+    filter wants a writable array."""
+    return _butter_sos(lowpass_hz, fs_hz).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _butter_sos(lowpass_hz: float, fs_hz: float) -> np.ndarray:
+    return signal.butter(FILTER_ORDER, lowpass_hz, fs=fs_hz, output="sos")
+
+
 @functools.lru_cache(maxsize=64)
 def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
     """Equivalent noise bandwidth of the zero-phase filter, integral of |H|^4 over 0..fs/2.
@@ -327,7 +339,7 @@ def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
     """
     if not lowpass_hz:
         return fs_hz / 2.0
-    sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs_hz, output="sos")
+    sos = _lowpass_sos(float(lowpass_hz), float(fs_hz))
     f, h = signal.sosfreqz(sos, worN=1 << 15, fs=fs_hz)
     return float(np.trapezoid(np.abs(h) ** 4, f))
 

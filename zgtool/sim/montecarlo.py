@@ -107,12 +107,6 @@ def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generat
     return build, truth, cfg
 
 
-def _at(score, threshold_g: float) -> float:
-    """Longest window at one of the score's curve thresholds (1e-1 ... 1e-4 g, log spaced)."""
-    i = int(np.argmin(np.abs(np.log(np.asarray(score.curve_thresholds_g) / threshold_g))))
-    return float(score.curve_longest_s[i])
-
-
 class RunJob(NamedTuple):
     """One dispersed mission, fully drawn: the flight computer's vehicle file (``build``), the
     plant (``truth``), the gains, the configuration, the noise seed and the run's index."""
@@ -132,26 +126,34 @@ def fly_jobs(jobs: Sequence[RunJob]) -> list[dict]:
 
 
 def _one_run(job: RunJob) -> dict:
-    from zgtool.sim.run import fly
+    """One row: the mission flown, its windows scored as `zgtool report` scores them (only the
+    durations the row keeps, zgtool.report.quick), its geofence track and its faults."""
+    from zgtool.report.assess import scored_accelerometer
+    from zgtool.report.quick import curve_threshold_near, longest_windows_s
+    from zgtool.sim.run import geofence_verdict
+    from zgtool.sim.simulator import TRUE_ACC, simulate_mission
 
-    result = fly(job.build, job.gains, job.config, seed=job.seed, truth=job.truth)
     vehicle, cfg = job.truth, job.config
-    geo = result.geofence(vehicle)
-    faults = result.outcome.faults
+    outcome = simulate_mission(job.build, job.gains, cfg, np.random.default_rng(job.seed), truth=vehicle)
+    log, threshold_g = outcome.log, job.build.mission.microgravity_threshold_g
+    (measured_s,) = longest_windows_s(log, scored_accelerometer(log, job.build)[0], (threshold_g,))
+    true_s, true_1e2_s = longest_windows_s(log, TRUE_ACC, (threshold_g, curve_threshold_near(threshold_g, 1e-2)))
+    geo = geofence_verdict(outcome, vehicle)
+    faults = outcome.faults
     return {
         "run": job.index, "seed": job.seed, "mass_kg": vehicle.airframe.mass_kg,
         "drag_coefficient": vehicle.airframe.drag_coefficient,
         "servo_time_constant_s": vehicle.servo.time_constant_s,
         "wind_mps": math.hypot(*cfg.wind_ned_mps[:2]),
-        "longest_window_s": result.score.longest_window_s,
-        "longest_window_true_s": result.score_true.longest_window_s,
-        "longest_window_true_1e-2g_s": _at(result.score_true, 1e-2),
+        "longest_window_s": measured_s,
+        "longest_window_true_s": true_s,
+        "longest_window_true_1e-2g_s": true_1e2_s,
         "inside_geofence": geo["inside"], "max_radius_m": geo["max_radius_m"],
-        "max_altitude_m": geo["max_altitude_m"], "exit_status": result.outcome.exit_status,
+        "max_altitude_m": geo["max_altitude_m"], "exit_status": outcome.exit_status,
         "fault": ";".join(f"{f.rotor}:{f.kind}@{f.injected_s}" for f in faults if not f.false_alarm),
         "detected_s": next((f.detected_s for f in faults if not f.false_alarm), None),
         "false_alarms": sum(1 for f in faults if f.false_alarm),
-        "flown_s": result.log.duration_s,
+        "flown_s": log.duration_s,
     }
 
 

@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
+from zgtool.borrowed import borrowed
 from zgtool.dynamics.plant import _LAYOUT, N_STATE, STEP_WORK_ROWS, _forces_k, bs3_steps_into, rk4_steps_into
 from zgtool.sim.kernel.flight_k import FC_WORK, M_ACC, M_GYRO, M_PAY, M_POS, M_Q, M_SERVO, M_SIZE, M_VEL, fc_step
 from zgtool.sim.kernel.layout import (END_APEX, END_CUT, END_ENDED, END_LAST, FAULT_CODES, FS, SP, SS,
@@ -165,12 +166,27 @@ def _finished(fs, x):
 
 @njit(cache=True, error_model="numpy")
 def run_steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rng, rng_pay,
-              ev, fence, faults_out, rows, modes, ends, k_stop):
-    """Fly from step ss[STEP] up to k_stop (exclusive) or the end; returns the steps logged."""
+              ev, fence, faults_out, cols, modes, ends, k_stop):
+    """Fly from step ss[STEP] up to k_stop (exclusive) or the end; returns the steps logged.
+
+    The step's scratch is allocated here and lives until ``_steps`` returns, so ``_steps`` may
+    borrow it with its other arguments (zgtool.borrowed: over half of a step was numba's
+    reference counting of the arrays it passes down)."""
+    b = borrowed
+    return _steps(b(fp), b(fs), b(fpv), b(ftt), b(icmd), b(idq), b(sp), b(ss), b(pv), b(tt), b(qt), b(queue),
+                  b(faults_in), rng, rng_pay, b(ev), b(fence), b(faults_out), b(cols), b(modes), b(ends), k_stop,
+                  np.empty(3), np.zeros(M_SIZE), np.empty(19), np.empty(4), np.empty(4), np.empty(FC_WORK),
+                  np.empty((STEP_WORK_ROWS, N_STATE)))
+
+
+@njit(cache=True, error_model="numpy")
+def _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rng, rng_pay,
+           ev, fence, faults_out, cols, modes, ends, k_stop, sf, meas, noise, cmd, c, fc_work, step_work):
+    """run_steps' loop, on borrowed arrays."""
+    sf, meas, noise, cmd, c = borrowed(sf), borrowed(meas), borrowed(noise), borrowed(cmd), borrowed(c)
+    fc_work, step_work = borrowed(fc_work), borrowed(step_work)
     x = ss[SS.X:SS.X + 18]
     u = ss[SS.U:SS.U + 16]
-    sf, meas, noise, cmd, c = np.empty(3), np.zeros(M_SIZE), np.empty(19), np.empty(4), np.empty(4)
-    fc_work, step_work = np.empty(FC_WORK), np.empty((STEP_WORK_ROWS, N_STATE))
     ctrl_dt, h, substeps = sp[SP.CTRL_DT], sp[SP.H], int(sp[SP.SUBSTEPS])
     k = int(ss[SS.STEP])
     while k < k_stop and ss[SS.DONE] == 0.0:
@@ -188,7 +204,7 @@ def run_steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in,
         _servo_inputs(sp, ss, queue, faults_in, t, cmd, u, c)
         _gust(sp, ss, rng, u)
         u[12] = sp[SP.BRAKE_CD] if air_brake else sp[SP.AIR_CD]
-        _log_row(rows, modes, k, meas, cmd, sf, mode, level)
+        _log_row(cols, modes, k, meas, cmd, sf, mode, level)
         if sp[SP.INTEGRATOR] == 0.0:
             rk4_steps_into(x, u, pv, tt, qt, h, substeps, step_work)
         else:
@@ -210,23 +226,24 @@ def run_steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in,
 
 
 @njit(cache=True, error_model="numpy")
-def _log_row(rows, modes, k, meas, cmd, sf, mode, level):
-    """One row in simulator._Recorder's column order, then the payload accelerometer."""
-    row = rows[k]
+def _log_row(cols, modes, k, meas, cmd, sf, mode, level):
+    """Sample k of every channel, in simulator._Recorder's column order, then the payload
+    accelerometer: ``cols`` is channel-major (one contiguous row per channel), so the log's
+    channels are views of it, not copies."""
     for i in range(3):
-        row[i] = meas[M_ACC + i]
-        row[3 + i] = meas[M_GYRO + i]
+        cols[i, k] = meas[M_ACC + i]
+        cols[3 + i, k] = meas[M_GYRO + i]
     for i in range(4):
-        row[6 + i] = meas[M_Q + i]
+        cols[6 + i, k] = meas[M_Q + i]
     for i in range(3):
-        row[10 + i] = meas[M_POS + i]
-        row[13 + i] = meas[M_VEL + i]
+        cols[10 + i, k] = meas[M_POS + i]
+        cols[13 + i, k] = meas[M_VEL + i]
     for i in range(4):
-        row[16 + i] = cmd[i]
-        row[20 + i] = meas[M_SERVO + i]
+        cols[16 + i, k] = cmd[i]
+        cols[20 + i, k] = meas[M_SERVO + i]
     for i in range(3):
-        row[24 + i] = sf[i]
-    row[27] = level
+        cols[24 + i, k] = sf[i]
+    cols[27, k] = level
     for i in range(3):
-        row[28 + i] = meas[M_PAY + i]
+        cols[28 + i, k] = meas[M_PAY + i]
     modes[k] = mode

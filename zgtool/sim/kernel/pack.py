@@ -179,20 +179,20 @@ def fly_compiled(prep, config, progress=None) -> SimOutcome:
     rng_pay = sensors.payload.rng if sensors.payload is not None else np.random.default_rng(0)
     cap = L.EVENT_CAPACITY
     ev, fence, faults = np.zeros((cap, 3)), np.zeros((cap, 2)), np.zeros((cap, 2))
-    rows = np.empty((prep.n_steps, L.LOG_COLUMNS))
+    cols = np.empty((L.LOG_COLUMNS, prep.n_steps))   # channel-major: the log's channels are its rows
     modes = np.empty(prep.n_steps, dtype=np.int8)
     ends = np.zeros((4, L.END_COLUMNS))
     queue, faults_in = _delay_queue(prep.chain), _faults_array(prep.chain)
     while ss[SS.DONE] == 0.0:
         k_stop = min(int(ss[SS.STEP]) + BLOCK_STEPS, prep.n_steps)
         run_steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rng, rng_pay,
-                  ev, fence, faults, rows, modes, ends, k_stop)
+                  ev, fence, faults, cols, modes, ends, k_stop)
         if progress is not None:
             progress((int(ss[SS.STEP]) - 1) * prep.ctrl_dt)
     if int(ss[SS.STATUS]) == L.STATUS_ERROR:
         raise ZgtoolError(f"simulate: the compiled loop stopped at t = {(int(ss[SS.STEP])) * prep.ctrl_dt:.3f} s "
                           "(a non-finite mixer command or more events than it keeps)")
-    return _outcome(prep, config, fs, ss, ev, fence, faults, rows[:int(ss[SS.STEP])], modes[:int(ss[SS.STEP])],
+    return _outcome(prep, config, fs, ss, ev, fence, faults, cols[:, :int(ss[SS.STEP])], modes[:int(ss[SS.STEP])],
                     ends)
 
 
@@ -213,14 +213,15 @@ def _point(ends, row) -> StatePoint | None:
     return StatePoint.of(float(ends[row, 1]), ends[row, 2:]) if ends[row, 0] else None
 
 
-def _outcome(prep, config, fs, ss, ev, fence, faults, rows, modes, ends) -> SimOutcome:
-    n = rows.shape[0]
+def _outcome(prep, config, fs, ss, ev, fence, faults, cols, modes, ends) -> SimOutcome:
+    n = cols.shape[1]
     t = np.arange(n) * prep.ctrl_dt
-    channels = {name: rows[:, i].copy() for i, name in enumerate(LOG_NAMES)}
+    # the channels are the loop's own rows (nobody else holds them): handed over, not copied
+    channels = {name: cols[i] for i, name in enumerate(LOG_NAMES)}
     if prep.sensors.payload is not None:
-        channels.update((name, rows[:, 28 + i].copy()) for i, name in enumerate(PAYLOAD_ACC))
+        channels.update((name, cols[28 + i]) for i, name in enumerate(PAYLOAD_ACC))
     log = FlightLog(t, channels, np.asarray(MODES, dtype=object)[modes], source="<zgtool simulate>",
-                    meta={"format": "simulation"})
+                    meta={"format": "simulation"}, copy=False)
     detected = [(int(r), float(tk)) for r, tk in faults[:int(fs[FS.N_FAULTS])]]
     fence_events = tuple((float(tk), _FENCE_TEXT[int(c)]) for tk, c in fence[:int(fs[FS.N_FENCE])])
     status = L.STATUS_NAMES[int(ss[SS.STATUS])] or "timeout"
