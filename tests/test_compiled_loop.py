@@ -49,11 +49,22 @@ def test_reference_mission_is_the_same_in_both_engines(reference_vehicle):
 
 
 def test_a_faulted_mission_with_wind_and_gusts_is_the_same(reference_vehicle):
-    # a stuck servo in the coast: the detector flags it, the mission aborts and re-centres in wind
-    cfg = SimConfig(faults=(FaultSpec(2, "stuck", 9.0),), wind_ned_mps=(1.5, -1.0, 0.0), gust_sigma_mps=0.3,
+    # a stuck servo in the coast (entered near 10.6 s, after the hover's 2 s of wind estimate):
+    # the detector flags it, the mission aborts and re-centres in wind
+    cfg = SimConfig(faults=(FaultSpec(2, "stuck", 12.0),), wind_ned_mps=(1.5, -1.0, 0.0), gust_sigma_mps=0.3,
                     max_time_s=30.0)
     compiled, python = _both(reference_vehicle, cfg, seed=3)
     assert any(f.detected_s is not None for f in compiled.faults)
+    assert_same_mission(compiled, python)
+
+
+def test_a_windy_mission_hovers_drifts_and_brakes_the_same(reference_vehicle):
+    # 2 m/s of wind: the hover's estimate, the boost's drift capped by the cone, the coast's
+    # early braking where the drift would leave the cone (FlightComputer._drift_leaves_cone)
+    cfg = SimConfig(wind_ned_mps=(-1.2, 1.6, 0.0), gust_sigma_mps=0.3, max_time_s=40.0)
+    compiled, python = _both(reference_vehicle, cfg, seed=5)
+    pos = np.hypot(python.log["pos_n_m"], python.log["pos_e_m"])
+    assert pos.max() > 5.0          # it drifted with the air (the calm mission stays within 1 m)
     assert_same_mission(compiled, python)
 
 

@@ -24,9 +24,10 @@ def vehicle():
 
 @pytest.fixture(scope="module")
 def stuck(vehicle):
-    # Issue 11 item 3: rotor 2 stuck in the boost: abort, then the critical volume is breached
+    # Issue 11 item 3: rotor 2 stuck in the boost (1 s in: it starts at 9.4 s, after the hover):
+    # abort, then the critical volume is breached
     # and the motors are cut while the vehicle is still climbing fast.
-    return fly(vehicle, resolve_gains(vehicle), SimConfig(faults=(FaultSpec(2, "stuck", 7.0),)), seed=0)
+    return fly(vehicle, resolve_gains(vehicle), SimConfig(faults=(FaultSpec(2, "stuck", 10.4),)), seed=0)
 
 
 def _fall_speed(height_m: float, mass_kg: float, drag_area_m2: float, density: float) -> float:
@@ -69,12 +70,12 @@ def test_sentence_and_rows_say_it_in_words(stuck):
 
     o = stuck.mission_outcome
     text = o.describe()
-    for words in ("terminated", "motors cut at 7.70 s", "hit the ground at", f"{o.ground_impact.speed_mps:.1f} m/s",
+    for words in ("terminated", "motors cut at 10.96 s", "hit the ground at", f"{o.ground_impact.speed_mps:.1f} m/s",
                   "from the launch point"):
         assert words in text, text
     rows = dict(_outcome_rows(o))
     assert rows["exit status"] == "terminated"
-    assert rows["motors cut at"] == f"7.70 s, {o.ended.altitude_m:.1f} m up"
+    assert rows["motors cut at"] == f"10.96 s, {o.ended.altitude_m:.1f} m up"
     assert rows["hit the ground at"].endswith(f"{o.ground_impact.speed_mps:.1f} m/s")
 
 

@@ -204,17 +204,19 @@ def test_wind_estimator_inverts_the_lateral_drag():
 
 
 def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
-    from zgtool.flight.flight_computer import BRAKE_RESPONSE_S, drift_room_m, window_edge_mps
+    from zgtool.flight.flight_computer import drift_room_m, time_to_window_end_s, window_edge_mps
 
     fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
     fc.wind.samples, fc.wind.wind_ne = 1000, (0.25, 0.0)
-    assert fc._drift_velocity((0.0, 0.0, -30.0), 35.0, 1.2) == (0.0, 0.0)    # inside the calm-air deadband
+    assert fc._drift_velocity((0.0, 0.0, -30.0), 30.0, 35.0, 1.2) == (0.0, 0.0)    # inside the calm-air deadband
     fc.wind.wind_ne = (3.0, 4.0)
     climb, rho, pos = 35.0, 1.2, (0.3, 0.4, -30.0)       # 0.5 m downwind already
-    vn, ve = fc._drift_velocity(pos, climb, rho)
+    vn, ve = fc._drift_velocity(pos, 30.0, climb, rho)
     # drifting at the cap until the required window ends, from where it is, with the whole wind's
     # lateral drag pushing, it reaches the cone's edge (less the margin) at the window's end altitude
-    t = (climb + window_edge_mps(reference_vehicle)) / 9.80665 + BRAKE_RESPONSE_S
+    plan = fc.mission.plan
+    t = time_to_window_end_s(30.0, climb, plan.apex_m, window_edge_mps(reference_vehicle),
+                             plan.max_total_thrust_n / plan.mass_kg - 9.80665)
     push = 0.5 * (0.5 * rho * reference_vehicle.airframe.lateral_drag_area_m2 * 25.0 / fc.mass) * t * t
     assert 0.5 + math.hypot(vn, ve) * t + push == pytest.approx(drift_room_m(reference_vehicle, fc.geofence), rel=1e-9)
     assert ve / vn == pytest.approx(4.0 / 3.0)          # along the wind

@@ -15,11 +15,13 @@ MAX_TILT_RAD = math.radians(12.0)
 MAX_RATE_RADPS = 2.0
 POS_KP_PER_S2 = 0.6          # lateral position -> acceleration (1/s^2)
 POS_KD_PER_S = 1.6           # lateral velocity -> acceleration (1/s)
-#: Lateral velocity gain of the boost's drift to the air mass (1/s): the wind estimate settles
-#: some 0.5 s into the ~1.5 s boost, and a time constant of 1/3 s reaches 85 % of the drift in
-#: the 0.6 s left (at POS_KD_PER_S a third); 4/s, nearer the angle loop's 4.4 rad/s crossover,
-#: overshot the target by half.
-DRIFT_KD_PER_S = 3.0
+#: Lateral velocity gain of the boost's drift to the air mass (1/s). The wind is estimated in the
+#: hover before the boost (FlightComputer), so the drift has the whole ~1.2 s boost to build: at
+#: 3/s, with the angle loop's lag (rise time 0.32 s), the drift overshot its target by half
+#: (1.8 against 1.2 m/s, Monte Carlo seed 1 run 7), carrying the vehicle out of the nominal cone
+#: at the window's end; at 2/s it ends 0.3 m/s over (the lateral drag in the boost), at 1.5/s
+#: 0.15 m/s over but reached later.
+DRIFT_KD_PER_S = 2.0
 ALT_KP_PER_S2 = 1.2
 ALT_KD_PER_S = 2.2
 ALT_KI_PER_S3 = 0.15

@@ -56,6 +56,15 @@ WIND_SETTLE_S = 0.5
 #: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
 #: `zgtool tune`) and the lateral loop's first step, counted in the drift's room.
 BRAKE_RESPONSE_S = 0.5
+#: The ascent starts with a hover this high (m) while the wind is estimated, clear of the ground's
+#: effect on the rotors (T_IGE/T_OGE = 1/(1 - (R/4z)^2), Cheeseman & Bennett, ARC R&M 3021, 1955:
+#: 3e-4 at 5 m for the 0.33 m rotor) and of the ground's reaction the estimators do not model.
+HOVER_ALTITUDE_M = 5.0
+#: The boost starts once the wind estimate has filtered this long in the hover (s): four time
+#: constants of its filter (WindEstimator.FILTER_S), 98 % of a step. Started from the ground, the
+#: ~1.3 s boost had the estimate only in its last half second and entered the coast at a third of
+#: the drift it asked for (1.5 to 2 m/s of wind: 36 % of the Monte Carlo's runs held 4 s).
+HOVER_WIND_S = 2.0
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
                     MissionMode.ABORT})
@@ -154,6 +163,22 @@ def drift_room_m(vehicle, fence) -> float:
     return cone_room_m(fence, vehicle.mission.apex_m - edge * edge / (2.0 * G0))
 
 
+def time_to_window_end_s(alt_m: float, climb_mps: float, apex_m: float, edge_mps: float,
+                         boost_mps2: float) -> float:
+    """Time (s) from a state of the boost to the end of the required window, plus
+    BRAKE_RESPONSE_S (an early braking's tilt takes that to bite): the rest of the boost at a
+    constant net acceleration a up to the coast's entry speed v_c, (v_c - w) / a, then the coast
+    to the window's end, (v_c + edge) / g0. The boost from climb w at altitude h and the vacuum
+    coast meet at the apex H when (v_c^2 - w^2) / (2 a) + v_c^2 / (2 g0) = H - h, so
+    v_c^2 = (2 a (H - h) + w^2) g0 / (a + g0); with a the full thrust's, drag left out, v_c and
+    the time come out long (the real boost is slower and enters lower), so the drift's cap is
+    safe; at the coast's entry v_c is the climb and the time the coast's alone."""
+    w = max(climb_mps, 0.0)
+    a = max(boost_mps2, 1.0)
+    v_c = max(w, math.sqrt((2.0 * a * max(apex_m - alt_m, 0.0) + w * w) * G0 / (a + G0)))
+    return (v_c - w) / a + (v_c + edge_mps) / G0 + BRAKE_RESPONSE_S
+
+
 def measured_thrust_n(plant, servo_pos_us) -> float:
     """Total static thrust (N, stand density) at the measured actuator positions."""
     if plant.fixed_pitch:
@@ -216,6 +241,10 @@ class FlightComputer:
         self.accel_bias = GroundBiasEstimator()
         self.payload_bias = GroundBiasEstimator()
         self.yaw_sp = 0.0
+        # the hover before the boost needs the wind estimator: the payload accelerometer's lateral
+        # axes and a lateral drag area to invert (without them the boost starts from the ground)
+        self.boosting = vehicle.payload_accelerometer is None or af.lateral_drag_area_m2 <= 0.0
+        self.hover_ticks = 0
         self.faults_detected: list[tuple[int, float]] = []
         self.geofence_events: list[tuple[float, str]] = []
         self.last_commands = [vehicle.servo.neutral_us] * 4
@@ -236,12 +265,17 @@ class FlightComputer:
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == MissionMode.ASCENT and alt > ESTIMATOR_CLEAR_M and m.payload_accel is not None:
-            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+        if self.mission.mode == MissionMode.ASCENT and not self.boosting and alt > ESTIMATOR_CLEAR_M:
+            # the wind is estimated in the hover only: in the boost the 40 m/s climb turns any
+            # lag of the body-axis force behind the rotation into a false wind (WindEstimator)
+            if m.payload_accel is not None:
+                self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+            self._hover_tick()
         if self._learns_model() and alt > ESTIMATOR_CLEAR_M:
             self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
                                         ratio * measured_thrust_n(self.model.plant, m.servo_pos_us))
-        gain = self._coast_speed_gain(m, density, ratio) if self.mission.mode == MissionMode.ASCENT else 0.0
+        boost = self.mission.mode == MissionMode.ASCENT and self.boosting
+        gain = self._coast_speed_gain(m, density, ratio) if boost else 0.0
         if self.mission.mode == MissionMode.MICROGRAVITY and self._drift_leaves_cone(m, alt, climb):
             self.mission.brake(t)
         mode = self.mission.step(t, alt, climb, gain, density)
@@ -292,15 +326,26 @@ class FlightComputer:
             accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
             return self.zero_g.step(accel_z, self._coast_thrust_n(m, density), self._thrust_now_n(ratio)), (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
-        vt = self._drift_velocity(m.pos, climb, density) if mode == MissionMode.ASCENT else (0.0, 0.0)
+        boost = mode == MissionMode.ASCENT and self.boosting
+        vt = self._drift_velocity(m.pos, alt, climb, density) if boost else (0.0, 0.0)
         if vt != (0.0, 0.0):
             # enter the coast drifting with the air mass, as fast as the nominal cone allows
             an, ae = drift_acceleration(m.vel[:2], vt)
-        if mode in (MissionMode.ASCENT, MissionMode.BRAKING):
+        if boost or mode == MissionMode.BRAKING:
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
-        acc_up = self.altitude.step(self.vehicle.mission.park_altitude_m, alt, climb)
+        hover = mode == MissionMode.ASCENT
+        acc_up = self.altitude.step(HOVER_ALTITUDE_M if hover else self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
+
+    def _hover_tick(self) -> None:
+        """One tick of the hover before the boost (clear of the ground); the boost starts once the
+        wind estimate has filtered HOVER_WIND_S. The altitude hold's integral is left for the
+        park altitude's hold."""
+        self.hover_ticks += 1
+        if self.hover_ticks * self.dt >= HOVER_WIND_S:
+            self.boosting = True
+            self.altitude.reset()
 
     def _thrust_now_n(self, ratio: float) -> float | None:
         """Total thrust (N) at the onboard servo model's positions, the fault detector's model
@@ -316,35 +361,42 @@ class FlightComputer:
         state, the loop's zero (measured: the descent's level 0.53 against 0.21e-3 g rms with it
         frozen, median of 16 gusty Monte Carlo runs)."""
         mode = self.mission.mode
-        return mode == MissionMode.ASCENT or (mode == MissionMode.MICROGRAVITY and
+        return (mode == MissionMode.ASCENT and self.boosting) or (mode == MissionMode.MICROGRAVITY and
                                               (self.zero_g.beta == 0.0 or self.detector is None))
 
     def _drift_leaves_cone(self, m: Measurements, alt: float, climb: float) -> bool:
-        """True once the required window is over (descending faster than its edge speed,
-        window_edge_mps) while the lateral drift, kept up over the free fall to the park
-        altitude, would leave the nominal cone there less the critical margin: the braking then
-        starts early and, at full thrust, steers back (the coast itself has no lateral authority)."""
+        """True once the lateral drift would leave the nominal cone less the critical margin: in
+        BRAKE_RESPONSE_S on the coast's parabola (the cone narrows on the way down by its slope
+        times the descent, 1.7 m/s at the window's end), or, once the required window is over
+        (descending faster than its edge speed, window_edge_mps), if kept up over the free fall
+        to the park altitude. The braking then starts early and, at full thrust, steers back
+        (the coast itself has no lateral authority)."""
         plan = self.vehicle.mission
+        t_r = BRAKE_RESPONSE_S
+        ahead = alt + climb * t_r - 0.5 * G0 * t_r * t_r
+        if math.hypot(m.pos[0] + m.vel[0] * t_r, m.pos[1] + m.vel[1] * t_r) > cone_room_m(self.geofence, ahead):
+            return True
         if climb >= -window_edge_mps(self.vehicle):
             return False
         t_s = (math.sqrt(climb * climb + 2.0 * G0 * max(alt - plan.park_altitude_m, 0.0)) + climb) / G0
         return (math.hypot(m.pos[0] + m.vel[0] * t_s, m.pos[1] + m.vel[1] * t_s)
                 > cone_room_m(self.geofence, plan.park_altitude_m))
 
-    def _drift_velocity(self, pos, climb: float, density: float) -> tuple[float, float]:
+    def _drift_velocity(self, pos, alt: float, climb: float, density: float) -> tuple[float, float]:
         """Ground velocity (N, E) to enter the coast with: the wind estimate, WIND_DEADBAND_MPS
         less (the estimate's error in calm air: a drift on a false wind costs more than the calm
         coast's lateral drag), capped so that the drift stays inside the nominal cone until the
         required window ends (drift_room_m). The drift is counted from where the vehicle is now
-        along the wind, over the time to the window's end, t = (climb + edge) / g0 plus
-        BRAKE_RESPONSE_S (the early braking's tilt takes that to bite), plus the push of the
-        lateral drag of the air the vehicle does not keep up with, at most the whole wind's:
-        a t^2 / 2 with a = rho (S C_d)_lat W^2 / (2 m)."""
+        along the wind, over the time to the window's end (time_to_window_end_s), plus the push
+        of the lateral drag of the air the vehicle does not keep up with, at most the whole
+        wind's: a t^2 / 2 with a = rho (S C_d)_lat W^2 / (2 m)."""
         wn, we = self.wind.wind_ne
         speed = math.hypot(wn, we)
         if self.wind.samples * self.dt < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
             return 0.0, 0.0
-        t_s = (max(climb, 0.0) + window_edge_mps(self.vehicle)) / G0 + BRAKE_RESPONSE_S
+        plan = self.mission.plan
+        t_s = time_to_window_end_s(alt, climb, plan.apex_m, window_edge_mps(self.vehicle),
+                                   plan.max_total_thrust_n / plan.mass_kg - G0)
         downwind_m = max((pos[0] * wn + pos[1] * we) / speed, 0.0)
         push_m = 0.25 * density * self.wind.cda * speed * speed / self.mass * t_s * t_s
         cap = max(drift_room_m(self.vehicle, self.geofence) - downwind_m - push_m, 0.0) / t_s

@@ -11,7 +11,9 @@ from numba import njit
 
 from zgtool.constants import G0
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
-from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, ESTIMATOR_CLEAR_M, GROUND_IDLE_FRACTION,
+from zgtool.flight import flight_computer
+from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, ESTIMATOR_CLEAR_M,
+                                           GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_DEADBAND_MPS, WIND_SETTLE_S)
 from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, drift_acceleration, inverse_position,
                                          lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
@@ -31,6 +33,8 @@ M_GYRO, M_ACC, M_Q, M_POS, M_VEL, M_SERVO, M_PAY, M_SIZE = 0, 3, 6, 10, 13, 16, 
 FC_WORK = M_SIZE + 4 + 9 + 3 + 4 + 4
 _P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOUT["kt_n_per_radps2"]
 COAST_GAIN_POINTS = 24
+#: The drift's time to the window's end, compiled from its Python source (one source for both engines).
+time_to_window_end_s = njit(cache=True, error_model="numpy")(flight_computer.time_to_window_end_s)
 
 
 @njit(cache=True, error_model="numpy")
@@ -69,13 +73,13 @@ def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
 
 
 @njit(cache=True, error_model="numpy")
-def _drift_velocity(fp, fs, m, climb, density):
+def _drift_velocity(fp, fs, m, alt, climb, density):
     """FlightComputer._drift_velocity: the boost's drift target (N, E), m/s."""
     wn, we = fs[FS.W_N], fs[FS.W_E]
     speed = math.hypot(wn, we)
     if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
         return 0.0, 0.0
-    t_s = (max(climb, 0.0) + fp[FP.WINDOW_EDGE]) / G0 + BRAKE_RESPONSE_S
+    t_s = time_to_window_end_s(alt, climb, fp[FP.APEX], fp[FP.WINDOW_EDGE], fp[FP.MAX_TOTAL_T] / fp[FP.MASS] - G0)
     downwind_m = max((m[M_POS] * wn + m[M_POS + 1] * we) / speed, 0.0)
     push_m = 0.25 * density * fp[FP.W_CDA] * speed * speed / fp[FP.MASS] * t_s * t_s
     cap = max(fp[FP.DRIFT_ROOM] - downwind_m - push_m, 0.0) / t_s
@@ -85,7 +89,12 @@ def _drift_velocity(fp, fs, m, climb, density):
 
 @njit(cache=True, error_model="numpy")
 def _drift_leaves_cone(fp, m, alt, climb):
-    """FlightComputer._drift_leaves_cone: past the required window, would the drift leave the cone?"""
+    """FlightComputer._drift_leaves_cone: would the drift leave the cone (ahead, or past the window)?"""
+    t_r = BRAKE_RESPONSE_S
+    ahead = alt + climb * t_r - 0.5 * G0 * t_r * t_r
+    room = fp[FP.G_CONE0] + fp[FP.G_SLOPE] * ahead - CRITICAL_MARGIN_M   # cone_room_m
+    if math.hypot(m[M_POS] + m[M_VEL] * t_r, m[M_POS + 1] + m[M_VEL + 1] * t_r) > room:
+        return True
     if climb >= -fp[FP.WINDOW_EDGE]:
         return False
     t_s = (math.sqrt(climb * climb + 2.0 * G0 * max(alt - fp[FP.PARK], 0.0)) + climb) / G0
@@ -180,16 +189,22 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     ratio = density / fp[FP.STAND_RHO]
     _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags)
     mode = int(fs[FS.MODE])
-    if mode == ASCENT and alt > ESTIMATOR_CLEAR_M and fp[FP.HAS_PAYLOAD] != 0.0:
-        _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
-        wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
-    learns = mode == ASCENT or (mode == MICROGRAVITY and (fp[FP.ZG_BETA] == 0.0 or fp[FP.D_ON] == 0.0))
+    if mode == ASCENT and fs[FS.BOOSTING] == 0.0 and alt > ESTIMATOR_CLEAR_M:
+        if fp[FP.HAS_PAYLOAD] != 0.0:   # the wind is estimated in the hover only
+            _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
+            wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
+        fs[FS.HOVER_TICKS] += 1.0   # FlightComputer._hover_tick
+        if fs[FS.HOVER_TICKS] * fp[FP.DT] >= HOVER_WIND_S:
+            fs[FS.BOOSTING] = 1.0
+            fs[FS.ALT_INT] = 0.0
+    boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
+    learns = boost or (mode == MICROGRAVITY and (fp[FP.ZG_BETA] == 0.0 or fp[FP.D_ON] == 0.0))
     if learns and alt > ESTIMATOR_CLEAR_M:   # FlightComputer._learns_model
         thrust = 0.0
         for i in range(4):
             thrust += _static_thrust(fp, fpv, ftt, m[M_SERVO + i])
         model_update(fp, fs, _zero_g_accel_z(fp, m), _coast_drag_n(fp, m, density), ratio * thrust)
-    gain = _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio) if mode == ASCENT else 0.0
+    gain = _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio) if boost else 0.0
     if mode == MICROGRAVITY and _drift_leaves_cone(fp, m, alt, climb):
         enter(fs, ev, t, BRAKING, BRAKING, -1.0)   # MissionLogic.brake
     mode = mission_step(fp, fs, ev, t, alt, climb, gain, density)
@@ -223,13 +238,14 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
                 thrust += _static_thrust(fp, fpv, ftt, fs[FS.D_POS + i])
         return zero_g_step(fp, fs, accel_z, ff, ratio * thrust, fp[FP.D_ON] != 0.0), 0.0, 0.0
     an, ae = lateral_acceleration((0.0, 0.0), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
-    vn, ve = _drift_velocity(fp, fs, m, climb, density) if mode == ASCENT else (0.0, 0.0)
+    boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
+    vn, ve = _drift_velocity(fp, fs, m, alt, climb, density) if boost else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:
         an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve))
-    if mode == ASCENT or mode == BRAKING:
+    if boost or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
         return t_full, roll, pitch
-    acc_up = altitude_hold(fp, fs, fp[FP.PARK], alt, climb)
+    acc_up = altitude_hold(fp, fs, HOVER_ALTITUDE_M if mode == ASCENT else fp[FP.PARK], alt, climb)
     tilt = math.cos(rpy[0]) * math.cos(rpy[1])
     roll, pitch = tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
     return mass * (G0 + acc_up) / max(tilt, 0.7), roll, pitch
