@@ -29,8 +29,8 @@ QUOTED = [
     ("zgtool simulate --fault 2:stuck@10.4", "87.3"),
     ("zgtool report reports/mission", "0.000284"),
     ("zgtool report data/freefall", "0.614"),
-    ("zgtool diagnose", "1.601"),
-    ("zgtool diagnose", "0.2479 [0.2381"),
+    ("zgtool diagnose", "[1.596, 1.605]"),
+    ("zgtool diagnose", "0.2498 [0.2405"),
 ]
 
 

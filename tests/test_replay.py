@@ -64,8 +64,11 @@ def test_clean_flight_replays_within_noise(clean):
 
 def test_missing_drag_shows_in_the_fast_phases(clean, dragged):
     sig = dragged["signals"]
-    # 60 % more drag at up to 40 m/s: several m/s^2 in ascent and braking, nothing in the hold
-    assert sig["kin_z"]["ascent"]["time_in_tolerance"] < 0.5
+    # 60 % more drag at up to 40 m/s: several m/s^2 in the boost and the braking, nothing in the
+    # hold. (The ascent phase also holds the 2 s wind-estimating hover at 5 m, where drag is
+    # nothing: its share in tolerance mixes both; the braking is all fast flight.)
+    assert sig["kin_z"]["braking"]["time_in_tolerance"] < 0.5
+    assert sig["kin_z"]["ascent"]["time_in_tolerance"] < 0.9
     assert sig["acc_z"]["hold"]["time_in_tolerance"] > 0.9
     assert dragged["trajectory_replay"]["vel_error_rms_mps"] > 5 * clean["trajectory_replay"]["vel_error_rms_mps"]
 
