@@ -2,23 +2,81 @@
 
 from __future__ import annotations
 
+import gc
+import importlib
 import signal
 import sys
 import warnings
+from collections.abc import MutableMapping
 from typing import Annotated, Optional
 
 import typer
+from typer.core import TyperGroup
 
 from zgtool.version import __version__
+
+#: The commands, in the order of the workflow (and of `--help`), each with the module under
+#: zgtool.cli whose ``register(app)`` adds it. A module is imported only when its command runs
+#: (or `--help` lists them all): `zgtool vehicle` does not pay for diagnose's imports.
+COMMANDS = {"vehicle": "vehicle", "size": "size", "tune": "tune", "simulate": "simulate", "report": "report",
+            "diagnose": "diagnose", "sysid": "sysid", "log": "log"}
+#: The Typer settings of the app, shared by the one-command apps each module registers into.
+_SETTINGS = {"pretty_exceptions_enable": False, "add_completion": False,
+             "rich_markup_mode": None}   # rich_markup_mode None: let click re-wrap docstring paragraphs
+
+
+class _LazyCommands(MutableMapping):
+    """The group's name -> click command table, a command built on first look-up from its module.
+    Its keys are known before any module is imported, so ``--help``, the listing order and the
+    did-you-mean suggestion of a mistyped command are those of the eager table."""
+
+    def __init__(self, modules: dict[str, str]):
+        self._modules, self._built = dict(modules), {}
+
+    def __getitem__(self, name: str):
+        if name not in self._built:
+            module = importlib.import_module(f"zgtool.cli.{self._modules[name]}")   # KeyError: no such command
+            one = typer.Typer(**_SETTINGS)
+            module.register(one)
+            self._built[name] = typer.main.get_group(one).commands[name]
+        return self._built[name]
+
+    def __setitem__(self, name: str, command) -> None:
+        self._modules.setdefault(name, "")
+        self._built[name] = command
+
+    def __delitem__(self, name: str) -> None:
+        del self._modules[name]
+        self._built.pop(name, None)
+
+    def __iter__(self):
+        return iter(self._modules)
+
+    def __len__(self) -> int:
+        return len(self._modules)
+
+
+class LazyGroup(TyperGroup):
+    """The ``zgtool`` group: its commands come from ``COMMANDS``, each imported when invoked."""
+
+    def __init__(self, **attrs):
+        super().__init__(**attrs)
+        lazy = _LazyCommands(COMMANDS)
+        for name, command in self.commands.items():
+            lazy[name] = command
+        self.commands = lazy
+
+    def list_commands(self, ctx) -> list[str]:
+        return list(self.commands)
+
 
 app = typer.Typer(
     name="zgtool",
     help="Flight-test analysis and system identification for microgravity quadrotors "
          "(SI units inside; PWM in microseconds, frequencies in Hz, levels in g where named).",
     no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-    rich_markup_mode=None,   # let click re-wrap docstring paragraphs
+    cls=LazyGroup,
+    **_SETTINGS,
 )
 
 
@@ -32,13 +90,6 @@ def _version(value: bool) -> None:
 def _root(version: Annotated[Optional[bool], typer.Option(
         "--version", callback=_version, is_eager=True, help="Print the version and exit.")] = None) -> None:
     """zgtool: size, identify, tune, simulate, score and diagnose a microgravity quadrotor."""
-
-
-# Each command module registers itself, in the order of the workflow (and of `--help`).
-from zgtool.cli import diagnose, log, report, simulate, size, sysid, tune, vehicle  # noqa: E402
-
-for _module in (vehicle, size, sysid, tune, simulate, report, diagnose, log):
-    _module.register(app)
 
 
 class Terminated(BaseException):
@@ -83,4 +134,9 @@ def run() -> None:
     if code != 1:
         for w in held:
             sys.stderr.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
+    # The interpreter's shutdown would run the cycle collector over every object the imports
+    # made (numba, scipy and matplotlib leave ~160 000): 0.3-0.6 s of a warm `zgtool simulate`,
+    # measured. Frozen, they are left to the operating system; every output is closed (and
+    # renamed into place) before this line, and atexit handlers and weakref finalizers still run.
+    gc.freeze()
     sys.exit(code)

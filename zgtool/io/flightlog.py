@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from dataclasses import InitVar, dataclass, field
 from types import MappingProxyType
-from typing import Iterable, Mapping
+from typing import TYPE_CHECKING, Iterable, Mapping
 
 import numpy as np
-import pandas as pd
 
 from zgtool.errors import ZgtoolError
 from zgtool.modes import MissionMode
+
+# pandas loads only for ``to_pandas``: flying, scoring and writing a log do not need it
+if TYPE_CHECKING:
+    import pandas as pd
 
 ACC = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
 GYRO = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
@@ -193,11 +196,17 @@ class FlightLog:
         return FlightLog(self.t_s[keep], {k: v[keep] for k, v in self.channels.items()},
                          None if self.mode is None else self.mode[keep], self.source, self.meta, copy=False)
 
+    def column_order(self) -> list[str]:
+        """The channels in SPEC section 4.1 order: standard channels, then extras (t_s and mode
+        are not channels)."""
+        ordered = [n for n in STANDARD_CHANNELS if n in self.channels]
+        return ordered + [n for n in self.channels if n not in ordered]
+
     def to_pandas(self) -> pd.DataFrame:
         """Columns in SPEC section 4.1 order (t_s first, standard channels, extras, mode)."""
-        ordered = [n for n in STANDARD_CHANNELS if n in self.channels]
-        ordered += [n for n in self.channels if n not in ordered]
-        df = pd.DataFrame({"t_s": self.t_s, **{n: self.channels[n] for n in ordered}})
+        import pandas as pd
+
+        df = pd.DataFrame({"t_s": self.t_s, **{n: self.channels[n] for n in self.column_order()}})
         if self.mode is not None:
             df["mode"] = self.mode.astype(str)
         return df

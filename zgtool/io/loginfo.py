@@ -12,12 +12,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from zgtool.errors import ZgtoolError
 from zgtool.io.flightlog import GAP_FACTOR, REQUIRED_FOR, SERVO_CMD, STANDARD_CHANNELS, FlightLog
+
+# pandas loads only for ``to_pandas``
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: ULogs store values as float32: a command the CSV holds as 1899.99996 us reads 1900.0 there.
 #: The range check tolerates that rounding (float32 has a relative spacing of 2**-23 = 1.2e-7).
@@ -93,6 +97,8 @@ class LogSummary:
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per channel present."""
+        import pandas as pd
+
         return pd.DataFrame([{"channel": c.name, **c.to_dict()} for c in self.channels])
 
 

@@ -35,14 +35,18 @@ import warnings
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
 from zgtool.errors import ZgtoolError, input_error
 from zgtool.io import table_chunks as chunks
 from zgtool.io.table_fields import WHITESPACE, scan_rows
+
+# pandas (0.2 s to import) loads in the functions that parse: a warm vehicle load, which hits
+# the stand-fit cache, never reads a table.
+if TYPE_CHECKING:
+    import pandas as pd
 
 SEPARATORS = (",", ";", "\t", WHITESPACE)
 _SNIFF_LINES = 20
@@ -239,6 +243,8 @@ def open_table(path, *, separator: str | None = None, header: bool | None = None
 
 
 def _first_row(path: Path, fmt: TableFormat) -> list[str]:
+    import pandas as pd
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -325,6 +331,8 @@ class _Job:
         """Numbers parsed straight to float64 by pandas' C engine, text columns as categories
         (on every core for a large file, ``table_chunks``); None when a cell is not a plain
         number (the slow path names it)."""
+        import pandas as pd
+
         opts = self.options(fast=True)
         opts.update(dtype={c: ("category" if c in self.text else np.float64) for c in self.cols},
                     keep_default_na=False, na_values={c: ([] if c in self.text else _NA_TOKENS) for c in self.cols})
@@ -349,6 +357,8 @@ class _Job:
     def fast_parallel(self, opts: dict) -> dict[int, np.ndarray | pd.Categorical] | None:
         """The fast path on every core, kept only when no quoted field can span the cuts; None
         (the one-thread read decides) for a small file, a quoted one, or any failure."""
+        import pandas as pd
+
         if self.table.format.separator == WHITESPACE or chunks.workers() < 2:
             return None
         try:
@@ -364,6 +374,8 @@ class _Job:
         return values
 
     def parser_refusal(self, exc: Exception) -> ZgtoolError:
+        import pandas as pd
+
         if isinstance(exc, pd.errors.ParserWarning) or "Expected" in str(exc):
             self.refuse_wide_rows()
         return _parser_refusal(self.path, exc)
@@ -381,6 +393,8 @@ class _Job:
 
     def slow(self) -> dict[int, np.ndarray | pd.Categorical]:
         """Re-read as text, chunk by chunk, to name the first bad cell (or read odd spellings)."""
+        import pandas as pd
+
         opts = self.options(fast=False)
         out: dict[int, list] = {c: [] for c in self.cols}
         start = 0
@@ -398,6 +412,8 @@ class _Job:
         return {c: pd.Categorical(v) if c in self.text else v for c, v in values.items()}
 
     def parse_chunk(self, c: int, raw: pd.Series, start: int) -> np.ndarray:
+        import pandas as pd
+
         text = raw.fillna("").astype(str).str.strip()
         if c in self.text:
             return text.to_numpy(dtype=object)

@@ -15,9 +15,12 @@ import io
 import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:           # pandas loads where a table is parsed (zgtool.io.table says why)
+    import pandas as pd
 
 #: Below this size one thread is about as quick (thread start and the join cost ~0.1 s).
 PARALLEL_MIN_BYTES = 1 << 24
@@ -75,6 +78,8 @@ def read_parallel(path: Path, options: dict, n_workers: int) -> list[pd.DataFram
     points = cut_points(path, n_workers) if path.stat().st_size >= PARALLEL_MIN_BYTES and n_workers > 1 else []
     if len(points) < 3:
         return None
+    import pandas as pd
+
     fd = os.open(path, os.O_RDONLY)
     try:
         def part(k: int) -> pd.DataFrame:
@@ -90,5 +95,7 @@ def read_parallel(path: Path, options: dict, n_workers: int) -> list[pd.DataFram
 def join_column(frames: list[pd.DataFrame], column: int, text: bool) -> np.ndarray | pd.Categorical:
     """One column of every range, in file order: float64, or the categories of a text column."""
     if text:
+        import pandas as pd
+
         return pd.api.types.union_categoricals([f[column].array for f in frames])
     return np.concatenate([f[column].to_numpy(dtype=np.float64) for f in frames])

@@ -29,7 +29,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
@@ -266,6 +265,8 @@ def _filter_segment(t, acc, step, sos):
         t = grid
     if t.size <= 3 * (2 * len(sos) + 1):
         return None
+    from scipy import signal     # scipy.signal takes 0.7 s to import: only a filtered score pays it
+
     # Contiguous rows filter faster than axis 0 of (N, 3); a long log's axes in three threads
     # (scipy's loop releases the GIL: 0.7 s against 1.25 s for 3.6 M samples, 2 cores; same bits).
     rows = np.ascontiguousarray(acc.T)
@@ -292,6 +293,8 @@ def condition(t_s, acc_xyz_mps2, lowpass_hz: float, max_gap_s: float = DEFAULT_M
     if lowpass_hz < 0 or lowpass_hz >= fs / 2:
         raise ZgtoolError(f"lowpass_hz: {lowpass_hz} Hz must be positive and under the Nyquist "
                           f"frequency {fs / 2:.4g} Hz (0 disables the filter)")
+    from scipy import signal
+
     sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs, output="sos")
     parts, unscored = [], []
     for a, b in bounds:
@@ -327,6 +330,8 @@ def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
     """
     if not lowpass_hz:
         return fs_hz / 2.0
+    from scipy import signal
+
     sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=fs_hz, output="sos")
     f, h = signal.sosfreqz(sos, worN=1 << 15, fs=fs_hz)
     return float(np.trapezoid(np.abs(h) ** 4, f))

@@ -104,11 +104,17 @@ def _peak(t_s, level_g, mask) -> dict | None:
 
 def phase_codes(mode: np.ndarray) -> tuple[np.ndarray, list[str]]:
     """Each sample's phase as a code into the phase names, in order of first appearance: one
-    hashing pass (``pandas.factorize``) instead of a comparison of every sample per phase."""
-    import pandas as pd
-
-    codes, names = pd.factorize(np.asarray(mode, dtype=object), use_na_sentinel=False)
-    return codes, [str(n) for n in names]
+    comparison of each sample with the one before (phases come in runs), then a name per run,
+    instead of a comparison of every sample per phase (and without importing pandas)."""
+    mode = np.asarray(mode, dtype=object)
+    if mode.size == 0:
+        return np.zeros(0, dtype=np.intp), []
+    starts = np.flatnonzero(np.r_[True, mode[1:] != mode[:-1]])
+    run_names = [str(m) for m in mode[starts]]
+    names = list(dict.fromkeys(run_names))
+    index = {n: i for i, n in enumerate(names)}
+    run_codes = np.array([index[n] for n in run_names], dtype=np.intp)
+    return np.repeat(run_codes, np.diff(np.r_[starts, mode.size])), names
 
 
 def _phase_mask(codes: np.ndarray, names: list[str], phase: str) -> np.ndarray:
