@@ -1,9 +1,14 @@
 """Benchmark: one `zgtool simulate` process, warm, with and without its figures (issue 13: under
-3 s warm), and where the time goes.
+3 s warm), one `zgtool vehicle` process (under 0.5 s warm), and where the time goes.
 
-1. ``zgtool simulate --out TMP`` and ``zgtool simulate --no-figures --out TMP``, each in its own
-   process, alternating, after one warm-up run of each (the on-disk caches - numba kernels, the
-   stand fit, the tuned gains - are then warm); the median of ``--runs`` (default 3) each.
+1. ``zgtool simulate --out TMP``, ``zgtool simulate --no-figures --out TMP`` and ``zgtool
+   vehicle``, each in its own process, in turn, after one warm-up run of each (the on-disk caches
+   - numba kernels, the stand fit, the tuned gains, Python's bytecode - are then warm); the
+   median of ``--runs`` (default 3) each, wall time and the process's CPU time (user + system:
+   on a machine shared with other work, the wall time also holds the waits for a core). The
+   warm-up runs with Python's bytecode cache written (``PYTHONDONTWRITEBYTECODE`` unset), as an
+   installed zgtool has it (pip compiles the modules at install); without it every run compiles
+   zgtool's ~90 modules again (about 0.13 s).
 2. ``python -X importtime`` of one run: the imports that take longest (cumulative, packages
    imported directly by zgtool's modules or at the top), and their total.
 3. A cProfile of one run (with figures), by cumulative time, top 15 of zgtool's own functions
@@ -19,6 +24,7 @@ import io
 import os
 import pstats
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -27,19 +33,27 @@ import time
 from pathlib import Path
 
 ZGTOOL = [sys.executable, "-m", "zgtool"]
-CASES = {"simulate": [], "simulate --no-figures": ["--no-figures"]}
+#: name -> (arguments, target s)
+CASES = {"simulate": (["simulate"], 3.0), "simulate --no-figures": (["simulate", "--no-figures"], 3.0),
+         "vehicle": (["vehicle"], 0.5)}
 #: Frames that wrap the whole run (their cumulative time is the run's).
 _WRAPPERS = re.compile(r"runpy|importlib|typer|click|<string>|builtins.exec|zgtool/__main__|cli/main.py|"
                        r"cli/common.py")
 
 
-def run_once(args: list[str], out: Path, prefix: list[str] | None = None) -> tuple[float, str]:
+def run_once(args: list[str], out: Path, prefix: list[str] | None = None,
+             env: dict | None = None) -> tuple[float, float, str]:
+    """(wall s, CPU s of the child, its stderr) of one ``zgtool ARGS`` (``--out OUT`` for simulate)."""
+    argv = [*(prefix or ZGTOOL), *args, *(["--out", str(out)] if args[0] == "simulate" else [])]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([*(prefix or ZGTOOL), "simulate", *args, "--out", str(out)], capture_output=True, text=True)
+    proc = subprocess.run(argv, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
-        raise SystemExit(f"zgtool simulate {' '.join(args)} failed:\n{proc.stderr[-2000:]}")
-    return wall, proc.stderr
+        raise SystemExit(f"zgtool {' '.join(args)} failed:\n{proc.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stderr
 
 
 def import_summary(stderr: str, top: int = 15) -> None:
@@ -77,23 +91,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
-    walls = {k: [] for k in CASES}
+    walls, cpus = {k: [] for k in CASES}, {k: [] for k in CASES}
+    writing = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        for name, extra in CASES.items():           # warm-up: fills every on-disk cache
-            run_once(extra, folder / f"warm-{len(extra)}")
+        for k, (argv, _) in enumerate(CASES.values()):  # warm-up: fills every on-disk cache
+            run_once(argv, folder / f"warm-{k}", env=writing)
         for r in range(args.runs):
-            for name, extra in CASES.items():
-                wall, _ = run_once(extra, folder / f"run{r}-{len(extra)}")
+            for k, (name, (argv, _)) in enumerate(CASES.items()):
+                wall, cpu, _ = run_once(argv, folder / f"run{r}-{k}")
                 walls[name].append(wall)
-                print(f"run {r + 1}: zgtool {name:22s} {wall:6.2f} s", flush=True)
+                cpus[name].append(cpu)
+                print(f"run {r + 1}: zgtool {name:22s} {wall:6.2f} s wall, {cpu:5.2f} s CPU", flush=True)
         print(f"\nmedians of {args.runs} warm runs ({os.cpu_count()} cores):")
-        for name, w in walls.items():
-            print(f"  zgtool {name:22s} {statistics.median(w):6.2f} s (target < 3 s)")
-        _, err = run_once(["--no-figures"], folder / "imports", [sys.executable, "-X", "importtime", "-m", "zgtool"])
+        for name, (_, target) in CASES.items():
+            print(f"  zgtool {name:22s} {statistics.median(walls[name]):6.2f} s wall, "
+                  f"{statistics.median(cpus[name]):5.2f} s CPU (target < {target:g} s)")
+        _, _, err = run_once(["simulate", "--no-figures"], folder / "imports",
+                             [sys.executable, "-X", "importtime", "-m", "zgtool"])
         import_summary(err)
         prof = folder / "simulate.prof"
-        run_once([], folder / "profiled", [sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "zgtool"])
+        run_once(["simulate"], folder / "profiled", [sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "zgtool"])
         profile_summary(prof)
 
 

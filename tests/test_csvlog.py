@@ -72,3 +72,26 @@ def test_input_is_not_modified(tmp_path):
 def test_unknown_extension(tmp_path):
     with pytest.raises(ZgtoolError, match="unknown log format"):
         read_log(tmp_path / "f.txt")
+
+
+@pytest.mark.parametrize("with_mode", [True, False])
+def test_writer_writes_the_bytes_pandas_writes(tmp_path, with_mode):
+    # The writer formats rows itself (no pandas import); its text must be pandas' to_csv with
+    # the same float format, byte for byte: missing values empty, -0, extreme exponents,
+    # integers-as-floats, an extra channel after the standard ones, and modes that need quoting.
+    from zgtool.io.csvlog import FLOAT_FORMAT
+
+    rng = np.random.default_rng(4)
+    n = 400
+    t = np.cumsum(rng.uniform(1e-4, 1e-2, n))
+    acc = rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)
+    acc[::7] = np.nan
+    acc[3], acc[5] = -0.0, 1e-320                  # a signed zero, a subnormal
+    ch = {"extra_channel": rng.standard_normal(n), "acc_x_mps2": acc,
+          "servo_cmd_us_1": np.round(1500 + 100 * rng.standard_normal(n))}
+    mode = np.array(rng.choice(["manual", "a,b", 'say "hi"', "", "line\nbreak"], n), dtype=object)
+    log = FlightLog(t, ch, mode if with_mode else None)
+    write_log(log, tmp_path / "f.csv")
+    expected = log.to_pandas().to_csv(index=False, float_format=FLOAT_FORMAT)
+    assert (tmp_path / "f.csv").read_bytes() == expected.encode("utf-8")
+    assert (tmp_path / "f.csv").read_text().splitlines()[0].startswith("t_s,acc_x_mps2,servo_cmd_us_1,extra_channel")

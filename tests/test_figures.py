@@ -135,10 +135,15 @@ def test_unknown_suffix_is_refused_in_one_line_naming_the_file(tmp_path):
 # ------------------------------------------------------------- every figure labelled with units
 
 def assert_labelled(fig) -> None:
-    """A Figure with constrained layout; every axes' y label names a unit in parentheses, and
-    its x axis has one too, or shares the x axis with an axes that has (a categorical x axis,
-    e.g. exit statuses, has none to name)."""
-    assert isinstance(fig, Figure) and isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+    """A Figure with constrained layout, or with fixed margins (no layout engine) that hold its
+    text (``assert_fits``); every axes' y label names a unit in parentheses, and its x axis has
+    one too, or shares the x axis with an axes that has (a categorical x axis, e.g. exit
+    statuses, has none to name)."""
+    assert isinstance(fig, Figure)
+    if fig.get_layout_engine() is None:
+        assert_fits(fig)
+    else:
+        assert isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
     assert fig.axes
     for ax in fig.axes:
         assert UNIT.search(ax.get_ylabel()), f"y label without unit: {ax.get_ylabel()!r} ({ax.get_title()!r})"
@@ -146,6 +151,58 @@ def assert_labelled(fig) -> None:
             continue                                    # a colour scale, or named categories on x
         xlabels = [a.get_xlabel() for a in ax.get_shared_x_axes().get_siblings(ax)]
         assert any(UNIT.search(x) for x in xlabels), f"x label without unit: {xlabels} ({ax.get_title()!r})"
+
+
+def _text_boxes(fig, renderer) -> list[tuple[object, str, object]]:
+    """(owner, what, pixel bbox) of the text drawn: each axis' tick labels and label (as
+    matplotlib bounds what it draws of that axis), each axes' titles and legend, and the
+    figure's legends and suptitle (owner: the axes, or the figure)."""
+    boxes = []
+    for ax in fig.axes:
+        for name, axis in (("x axis", ax.xaxis), ("y axis", ax.yaxis)):
+            box = axis.get_tightbbox(renderer)
+            if box is not None and box.width > 0 and box.height > 0:
+                boxes.append((ax, f"{name} of {ax.get_label() or ax.get_title() or ax.get_ylabel()!r}", box))
+        for t in (ax.title, ax._left_title, ax._right_title):
+            if t.get_visible() and t.get_text():
+                boxes.append((ax, f"title {t.get_text()!r}", t.get_window_extent(renderer)))
+        if ax.get_legend() is not None:
+            boxes.append((ax, f"legend of {ax.get_ylabel()!r}", ax.get_legend().get_window_extent(renderer)))
+    for legend in fig.legends:
+        boxes.append((fig, "figure legend", legend.get_window_extent(renderer)))
+    if fig._suptitle is not None and fig._suptitle.get_text():
+        boxes.append((fig, "suptitle", fig._suptitle.get_window_extent(renderer)))
+    return boxes
+
+
+def assert_fits(fig) -> None:
+    """What fixed margins must guarantee, checked on the drawn figure: no text reaches past the
+    canvas (a clipped label), and no text of one axes (or of the figure) overlaps text of
+    another or another axes' plotting area (a legend run into the panel below, a title over the
+    tick labels above). Tolerance: one pixel, matplotlib's rounding of text extents."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    canvas = fig.bbox
+    boxes = _text_boxes(fig, renderer)
+    for owner, what, box in boxes:
+        assert (box.x0 >= canvas.x0 - 1 and box.y0 >= canvas.y0 - 1 and box.x1 <= canvas.x1 + 1
+                and box.y1 <= canvas.y1 + 1), f"{what} leaves the canvas: {box} not in {canvas}"
+    shrunk = [(b.x0 + 1, b.y0 + 1, b.x1 - 1, b.y1 - 1) for _, _, b in boxes]
+    for i, (owner, what, _) in enumerate(boxes):
+        for j in range(i + 1, len(boxes)):
+            if boxes[j][0] is owner:
+                continue                  # matplotlib spaces the text of one axes itself
+            a, b = shrunk[i], shrunk[j]
+            assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], \
+                f"{what} overlaps {boxes[j][1]}"
+        for ax in fig.axes:
+            if ax is owner or ax.get_label() == "<colorbar>" and what == "legend":
+                continue
+            area, a = ax.get_window_extent(renderer), shrunk[i]
+            assert (a[2] <= area.x0 or area.x1 <= a[0] or a[3] <= area.y0 or area.y1 <= a[1]), \
+                f"{what} runs into the plotting area of {ax.get_label() or ax.get_title() or 'another axes'}"
 
 
 def _flight(rng, coast_s=5.0, name="flight.csv", modes=False) -> FlightLog:
@@ -172,6 +229,63 @@ def assessments():
 
     rng = np.random.default_rng(7)
     return [assess_log(_flight(rng, c, f"f{c}.csv"), threshold_g=1e-2) for c in (4.8, 5.2)]
+
+
+def test_the_fit_check_finds_a_clipped_label_and_an_overlap():
+    from zgtool.figures import Margins, figure_grid
+
+    fig, ax = figure_grid(4, 3, Margins(left_in=0.05))          # no room for the y tick labels
+    ax.plot([0, 1], [0, 1000])
+    with pytest.raises(AssertionError, match="leaves the canvas"):
+        assert_fits(fig)
+    fig, (top, bottom) = figure_grid(4, 4, Margins(row_gap_in=0.02), 2)   # the title lands on the x axis above
+    top.set_xlabel("time (s)")
+    bottom.set_title("a title")
+    with pytest.raises(AssertionError, match="overlaps|runs into"):
+        assert_fits(fig)
+    fig, ax = figure_grid(4, 3, Margins())
+    ax.plot([0, 1], [0, 1], label="a legend with no margin to stand in")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    with pytest.raises(AssertionError, match="leaves the canvas"):
+        assert_fits(fig)
+
+
+def test_log_tick_labels_are_plain_text():
+    from zgtool.figures import figure_grid, log_ticks, plain_text, Margins
+
+    # the four shapes of matplotlib's LogFormatterSciNotation labels, and the empty one
+    assert plain_text(r"$\mathdefault{10^{-3}}$") == "10⁻³"
+    assert plain_text(r"$\mathdefault{2\times10^{-5}}$") == "2×10⁻⁵"
+    assert plain_text(r"$\mathdefault{-10^{12}}$") == "−10¹²"
+    assert plain_text(r"$\mathdefault{0.5}$") == "0.5"
+    assert plain_text("") == ""
+    fig, ax = figure_grid(4, 3, Margins())
+    ax.plot([1e-5, 1e2], [1e-4, 3e-4])
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    log_ticks(ax, "both")
+    fig.canvas.draw()                  # the labels are set at draw time
+    labels = [t.get_text() for minor in (False, True) for t in (*ax.get_xticklabels(minor=minor),
+                                                                 *ax.get_yticklabels(minor=minor)) if t.get_text()]
+    assert "10⁻⁴" in labels and "10⁰" in labels          # decades of x (every other one labelled)
+    assert "2×10⁻⁴" in labels                            # y spans less than a decade: minor ticks labelled
+    assert not any("$" in t for t in labels)
+    assert list(ax.xaxis.get_minor_locator().tick_values(1.0, 10.0)[:4]) == pytest.approx([0.2, 0.5, 2.0, 5.0])
+
+
+def test_simulate_figures_have_fixed_margins_and_no_mathtext(assessments):
+    from zgtool.report import plots
+    from zgtool.sim.plot import mission_figure
+
+    figures = [fig for _, fig in plots.flight_figures(assessments[0])]
+    figures.append(mission_figure(_flight(np.random.default_rng(1), modes=True), 1e-3))
+    for fig in figures:
+        assert fig.get_layout_engine() is None            # nothing re-laid out when saved
+        fig.canvas.draw()
+        for ax in fig.axes:
+            texts = [t.get_text() for minor in (False, True)
+                     for t in (*ax.get_xticklabels(minor=minor), *ax.get_yticklabels(minor=minor))]
+            assert not any("$" in t for t in texts), texts
 
 
 def test_report_figures(assessments):

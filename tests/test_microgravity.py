@@ -289,3 +289,22 @@ def test_third_octave_band_rms_of_sines_and_noise(rng):
     assert edges == pytest.approx([10 ** -0.05, 1.0, 10 ** 0.05])
     np.testing.assert_allclose(iss_vibratory_limit_g([0.01, 0.1, 1.0, 100.0, 200.0]),
                                [1.6e-6, 1.6e-6, 16e-6, 1600e-6, 1600e-6])
+
+
+def test_phase_codes_number_phases_in_order_of_first_appearance():
+    # the codes pandas.factorize gives (the implementation it replaced), on runs of phases as a
+    # mission logs them and on phases that come back (hold, then abort, then hold)
+    import pandas as pd
+
+    from zgtool.report.transients import phase_codes
+
+    rng = np.random.default_rng(11)
+    cases = [np.array(rng.choice(["manual", "ascent", "microgravity", "hold", ""], rng.integers(1, 80)), dtype=object)
+             for _ in range(100)]
+    cases.append(np.repeat(np.array(["manual", "ascent", "hold", "abort", "hold"], dtype=object), [3, 4, 5, 1, 2]))
+    for mode in cases:
+        codes, names = phase_codes(mode)
+        expected_codes, expected_names = pd.factorize(mode, use_na_sentinel=False)
+        assert np.array_equal(codes, expected_codes) and names == [str(n) for n in expected_names]
+    codes, names = phase_codes(np.array([], dtype=object))
+    assert codes.size == 0 and names == []

@@ -119,6 +119,11 @@ def run() -> None:
     line where a library warns on its way to a refused result. Ctrl-C exits 130, SIGTERM 143,
     both after the temporary outputs are removed."""
     signal.signal(signal.SIGTERM, _on_sigterm)
+    # The cycle collector's youngest generation holds 10 000 objects instead of 700: a command's
+    # imports (numba, scipy, matplotlib) make ~250 000 objects that live to the end, and with the
+    # default thresholds every full collection scans them all again. Measured on a warm `zgtool
+    # simulate`: 0.18 s in the collector instead of 0.36-0.49 s. Cyclic garbage is still freed.
+    gc.set_threshold(10_000, 10, 10)
     with warnings.catch_warnings(record=True) as held:
         try:
             app()

@@ -10,9 +10,13 @@ from matplotlib.patches import Rectangle
 from matplotlib.ticker import MaxNLocator
 
 from zgtool.constants import G0
-from zgtool.figures import legend_outside, new_figure
+from zgtool.figures import LEGEND_RIGHT_IN, Margins, figure_grid, legend_outside, new_figure, log_ticks
 from zgtool.io.flightlog import ACC, SERVO_CMD, FlightLog
 
+#: The mission figure, 10 x 10 in, four panels sharing the time axis: the suptitle above, the
+#: legends of the level and command panels right, the time axis and the mode legend (two rows)
+#: below, no tick labels between the panels.
+_MISSION = Margins(right_in=LEGEND_RIGHT_IN, bottom_in=1.05, top_in=0.4, row_gap_in=0.2)
 MODE_COLOURS = {"manual": "#dddddd", "countdown": "#f5e6a8", "ascent": "#f4b183", "microgravity": "#a9d18e",
                 "braking": "#9dc3e6", "hold": "#c9c9ff", "abort": "#ff9999", "terminate": "#ff4d4d"}
 
@@ -31,8 +35,7 @@ def mission_figure(log: FlightLog, threshold_g: float, title: str = "", fixed_pi
     """Altitude, climb speed, level and the four rotor commands against time, modes shaded.
     With ``fixed_pitch`` the command channels hold rotor-speed targets (rad/s), not servo pulses."""
     t = log.t_s
-    fig = new_figure(10, 10)
-    axes = fig.subplots(4, 1, sharex=True)
+    fig, axes = figure_grid(10, 10, _MISSION, 4, sharex=True)
     axes[0].plot(t, -log["pos_d_m"], "k")
     axes[0].set_ylabel("altitude (m)")
     axes[1].plot(t, -log["vel_d_mps"], "k")
@@ -45,6 +48,7 @@ def mission_figure(log: FlightLog, threshold_g: float, title: str = "", fixed_pi
     axes[2].axhline(threshold_g, color="tab:red", ls="--", label=f"threshold\n{threshold_g:g} g")
     axes[2].set_ylabel("level (g)")
     axes[2].set_ylim(1e-5, 10)
+    log_ticks(axes[2])
     legend_outside(axes[2])
     for i, name in enumerate(SERVO_CMD):
         axes[3].plot(t, log[name], lw=0.8, label=f"rotor {i + 1}")
@@ -55,8 +59,8 @@ def mission_figure(log: FlightLog, threshold_g: float, title: str = "", fixed_pi
         shade_modes(ax, log)
         ax.grid(True, alpha=0.3)
     handles = [Rectangle((0, 0), 1, 1, color=c, alpha=0.5) for c in MODE_COLOURS.values()]
-    fig.legend(handles, list(MODE_COLOURS), loc="outside lower center", ncol=8, fontsize=8, title="mode",
-               title_fontsize=8)
+    fig.legend(handles, list(MODE_COLOURS), loc="lower center", bbox_to_anchor=(0.5, 0.01), ncol=8, fontsize=8,
+               title="mode", title_fontsize=8)
     fig.suptitle(title or "zgtool simulate: microgravity mission", parse_math=False)   # names may hold '$'
     return fig
 

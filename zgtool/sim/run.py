@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +97,9 @@ class MissionResult:
     gains: GainSet
     config: SimConfig
     seed: int
+    #: the report's assessment of the logged flight (``score`` is its score), kept for the run
+    #: folder's report.html so the flight is not assessed twice
+    assessment: object = field(default=None, repr=False)
 
     @property
     def log(self):
@@ -166,9 +169,12 @@ def score_simulated(log, vehicle, true: bool = False) -> MicrogravityScore:
 def fly(vehicle, gains: GainSet, config: SimConfig, seed: int = 0, progress=None, truth=None) -> MissionResult:
     """Fly and score; ``truth`` (default ``vehicle``) is what the plant flies, see simulate_mission."""
     require_in_range("seed", seed, 0, SEED_MAX)
+    from zgtool.report.assess import assess_log
+
     outcome = simulate_mission(vehicle, gains, config, np.random.default_rng(seed), progress, truth)
-    return MissionResult(outcome, score_simulated(outcome.log, vehicle), score_simulated(outcome.log, vehicle, True),
-                         gains, config, seed)
+    measured = assess_log(outcome.log, vehicle)         # what score_simulated(log, vehicle) gives
+    return MissionResult(outcome, measured.score, score_simulated(outcome.log, vehicle, True), gains, config, seed,
+                         measured)
 
 
 def write_run(result: MissionResult, vehicle, out_dir: Path, json_path: Path | None = None,
@@ -202,6 +208,6 @@ def _write_figures(result: MissionResult, vehicle, out_dir: Path) -> dict[str, P
                                f"zgtool simulate ({vehicle.source}): longest window {result.score.longest_window_s:.2f} s "
                                f"measured, {result.score_true.longest_window_s:.2f} s true",
                                fixed_pitch=result.config.fixed_pitch), paths["figure"])
-    write_html(ReportResult((assess_log(result.log, vehicle),)), paths["html"],
-               outcome=result.mission_outcome.describe())
+    assessment = result.assessment if result.assessment is not None else assess_log(result.log, vehicle)
+    write_html(ReportResult((assessment,)), paths["html"], outcome=result.mission_outcome.describe())
     return paths
