@@ -140,7 +140,7 @@ def run() -> None:
         for w in held:
             sys.stderr.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
     # The interpreter's shutdown would run the cycle collector over every object the imports
-    # made (numba, scipy and matplotlib leave ~160 000): 0.3-0.6 s of a warm `zgtool simulate`,
+    # made (numba, scipy and matplotlib leave ~250 000): 0.3-0.6 s of a warm `zgtool simulate`,
     # measured. Frozen, they are left to the operating system; every output is closed (and
     # renamed into place) before this line, and atexit handlers and weakref finalizers still run.
     gc.freeze()
