@@ -29,7 +29,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
@@ -266,6 +265,8 @@ def _filter_segment(t, acc, step, sos):
         t = grid
     if t.size <= 3 * (2 * len(sos) + 1):
         return None
+    from scipy import signal     # scipy.signal takes 0.7 s to import: only a filtered score pays it
+
     # Contiguous rows filter faster than axis 0 of (N, 3); a long log's axes in three threads
     # (scipy's loop releases the GIL: 0.7 s against 1.25 s for 3.6 M samples, 2 cores; same bits).
     rows = np.ascontiguousarray(acc.T)
@@ -325,6 +326,8 @@ def _lowpass_sos(lowpass_hz: float, fs_hz: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _butter_sos(lowpass_hz: float, fs_hz: float) -> np.ndarray:
+    from scipy import signal
+
     return signal.butter(FILTER_ORDER, lowpass_hz, fs=fs_hz, output="sos")
 
 
@@ -339,6 +342,8 @@ def filter_enbw_hz(lowpass_hz: float, fs_hz: float) -> float:
     """
     if not lowpass_hz:
         return fs_hz / 2.0
+    from scipy import signal
+
     sos = _lowpass_sos(float(lowpass_hz), float(fs_hz))
     f, h = signal.sosfreqz(sos, worN=1 << 15, fs=fs_hz)
     return float(np.trapezoid(np.abs(h) ** 4, f))
