@@ -177,6 +177,21 @@ def test_monte_carlo_row_durations_are_the_reports(vehicle, gains):
     assert row["longest_window_true_s"] > 1.0     # a real window, not two zeros agreeing
 
 
+def test_missions_flown_into_one_log_buffer_are_the_fresh_ones(vehicle, gains):
+    # A campaign reuses one LogBuffer: each mission's log must be exactly the one a fresh array
+    # gives, whatever the buffer held before (a windy run, then a calm one, then windy again).
+    from zgtool.sim.kernel.pack import LogBuffer
+    from zgtool.sim.simulator import simulate_mission
+
+    buf = LogBuffer()
+    for cfg in (SimConfig(wind_ned_mps=(1.5, 0.0, 0.0)), SimConfig(), SimConfig(gust_sigma_mps=0.3)):
+        reused = simulate_mission(vehicle, gains, cfg, np.random.default_rng(3), log_buffer=buf).log
+        fresh = simulate_mission(vehicle, gains, cfg, np.random.default_rng(3)).log
+        assert reused.t_s.size == fresh.t_s.size
+        for name in fresh.channels:
+            np.testing.assert_array_equal(reused[name], fresh[name], err_msg=name)
+
+
 def test_faulted_monte_carlo_stays_inside(vehicle, gains):
     # A small slice of the 200-run faulted Monte Carlo in the closing note: every injected fault
     # (random rotor, kind, time in the flight) is detected, and no run leaves the geofence.

@@ -122,10 +122,13 @@ class RunJob(NamedTuple):
 def fly_jobs(jobs: Sequence[RunJob]) -> list[dict]:
     """The rows of a batch of drawn runs, one per job, in the jobs' order. Each row depends on
     its job alone (a batch may hold any runs, in any grouping)."""
-    return [_one_run(job) for job in jobs]
+    from zgtool.sim.kernel.pack import LogBuffer
+
+    buffer = LogBuffer()     # each run is scored before the next is flown into it
+    return [_one_run(job, buffer) for job in jobs]
 
 
-def _one_run(job: RunJob) -> dict:
+def _one_run(job: RunJob, log_buffer) -> dict:
     """One row: the mission flown, its windows scored as `zgtool report` scores them (only the
     durations the row keeps, zgtool.report.quick), its geofence track and its faults."""
     from zgtool.report.assess import scored_accelerometer
@@ -134,7 +137,8 @@ def _one_run(job: RunJob) -> dict:
     from zgtool.sim.simulator import TRUE_ACC, simulate_mission
 
     vehicle, cfg = job.truth, job.config
-    outcome = simulate_mission(job.build, job.gains, cfg, np.random.default_rng(job.seed), truth=vehicle)
+    outcome = simulate_mission(job.build, job.gains, cfg, np.random.default_rng(job.seed), truth=vehicle,
+                               log_buffer=log_buffer)
     log, threshold_g = outcome.log, job.build.mission.microgravity_threshold_g
     (measured_s,) = longest_windows_s(log, scored_accelerometer(log, job.build)[0], (threshold_g,))
     true_s, true_1e2_s = longest_windows_s(log, TRUE_ACC, (threshold_g, curve_threshold_near(threshold_g, 1e-2)))

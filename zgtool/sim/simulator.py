@@ -76,22 +76,26 @@ def prepare(vehicle, gains: GainSet, config: SimConfig, rng: np.random.Generator
 
 def simulate_mission(vehicle, gains: GainSet, config: SimConfig = SimConfig(), rng: np.random.Generator | None = None,
                      progress: Callable[[float], None] | None = None, truth=None,
-                     engine: str = "compiled") -> SimOutcome:
+                     engine: str = "compiled", log_buffer=None) -> SimOutcome:
     """Fly the mission once. ``rng`` drives every random draw (sensor noise, gusts).
 
     The flight computer knows ``vehicle`` (the vehicle file); the plant flies ``truth`` (default
     the same vehicle), so dispersions and model errors show as the controller would meet them.
     ``engine``: "compiled" (default) or "python", the same mission draw for draw (module doc).
+    ``log_buffer`` (compiled engine; zgtool.sim.kernel.pack.LogBuffer): log into reused memory,
+    the outcome's log then valid until the next mission flown into the same buffer.
     """
     if engine not in ENGINES:
         raise ParameterError({"engine": engine}, f"must be one of {', '.join(ENGINES)}")
     rng = np.random.default_rng(0) if rng is None else rng
     prepared = prepare(vehicle, gains, config, rng, truth)
     if engine == "python":
+        if log_buffer is not None:
+            raise ParameterError({"engine": engine}, "a log buffer is the compiled engine's")
         return simulate_mission_python(prepared, config, progress)
     from zgtool.sim.kernel.pack import fly_compiled
 
-    return fly_compiled(prepared, config, progress)
+    return fly_compiled(prepared, config, progress, log_buffer)
 
 
 def simulate_mission_python(prep: Prepared, config: SimConfig, progress=None) -> SimOutcome:

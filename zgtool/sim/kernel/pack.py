@@ -167,8 +167,26 @@ def _delay_queue(chain) -> np.ndarray:
     return q if q.shape[0] else np.zeros((1, 4))
 
 
-def fly_compiled(prep, config, progress=None) -> SimOutcome:
-    """Fly the prepared mission in the compiled loop and decode its arrays."""
+class LogBuffer:
+    """Memory the compiled loop logs into, reused from mission to mission: a campaign that
+    scores each run before flying the next need not have the operating system hand it (and
+    zero) fresh pages for every log (measured: 8 % of a dispersed run). The log of the mission
+    flown into it is a view of it, so it is overwritten by the next mission flown into it."""
+
+    def __init__(self):
+        self._cols = np.empty((L.LOG_COLUMNS, 0))
+
+    def columns(self, n_steps: int) -> np.ndarray:
+        """The (LOG_COLUMNS, n_steps) channel-major array of the next mission (a campaign's runs
+        all have the same n_steps; it stays one C-contiguous array, the loop's one signature)."""
+        if self._cols.shape[1] != n_steps:
+            self._cols = np.empty((L.LOG_COLUMNS, n_steps))
+        return self._cols
+
+
+def fly_compiled(prep, config, progress=None, log_buffer: LogBuffer | None = None) -> SimOutcome:
+    """Fly the prepared mission in the compiled loop and decode its arrays. With ``log_buffer``
+    the loop logs into that buffer's memory (see LogBuffer) instead of a new array."""
     fp, fs, sp, ss = flight_params(prep), flight_state(prep), plant_params(prep, config), plant_state(prep)
     fpv, ftt, _ = prep.fc.model.plant.packed
     pv, tt, qt = prep.model.plant.packed
@@ -180,7 +198,8 @@ def fly_compiled(prep, config, progress=None) -> SimOutcome:
     rng_pay = sensors.payload.rng if sensors.payload is not None else np.random.default_rng(0)
     cap = L.EVENT_CAPACITY
     ev, fence, faults = np.zeros((cap, 3)), np.zeros((cap, 2)), np.zeros((cap, 2))
-    cols = np.empty((L.LOG_COLUMNS, prep.n_steps))   # channel-major: the log's channels are its rows
+    # channel-major: the log's channels are its rows
+    cols = np.empty((L.LOG_COLUMNS, prep.n_steps)) if log_buffer is None else log_buffer.columns(prep.n_steps)
     modes = np.empty(prep.n_steps, dtype=np.int8)
     ends = np.zeros((4, L.END_COLUMNS))
     queue, faults_in = _delay_queue(prep.chain), _faults_array(prep.chain)
