@@ -176,3 +176,141 @@ def test_track_summary_orders_the_breaches(reference_vehicle):
     with pytest.raises(ZgtoolError, match="row 3"):
         pos[3, 0] = np.nan
         fence.evaluate_track(t, pos, vel)
+
+
+def _integrate_in_wind(vehicle, state, wind_ne, rho):
+    """The unpowered point mass of the critical test in a constant horizontal wind: the horizontal
+    drag on the airspeed v - W (its own quadratic law), the vertical as before; scipy, reference only."""
+    air = vehicle.airframe
+    kv = rho * air.drag_coefficient * air.planform_area_m2 / (2 * air.mass_kg)
+    ch = rho * air.lateral_drag_area_m2 / (2 * air.mass_kg)
+
+    def rhs(_, x):
+        un, ue = x[3] - wind_ne[0], x[4] - wind_ne[1]
+        u = math.hypot(un, ue)
+        return [x[3], x[4], x[5], -ch * u * un, -ch * u * ue, -G0 - kv * x[5] * abs(x[5])]
+
+    ground = lambda _, x: x[2]  # noqa: E731
+    ground.terminal, ground.direction = True, -1
+    sol = solve_ivp(rhs, (0, 200), state, events=ground, rtol=1e-11, atol=1e-11, dense_output=True,
+                    method="DOP853")
+    t_end = sol.t_events[0][0]
+    xs = sol.sol(np.linspace(0, t_end, 20001))
+    return np.hypot(xs[0], xs[1]).max(), math.hypot(xs[0, -1], xs[1, -1]), t_end
+
+
+@pytest.mark.parametrize("state, wind", [
+    ((5.0, 0.0, 110.0, 1.2, 0.5, 0.0), (2.0, 0.0)),      # at the apex, drifting slower than the wind
+    ((-3.0, 2.0, 40.0, 0.5, -1.0, 30.0), (1.5, 1.0)),    # climbing across the wind
+    ((2.0, 2.0, 80.0, 3.0, 3.0, -20.0), (-1.0, 0.5)),    # descending, flying against the wind
+])
+def test_the_wind_aware_path_bounds_the_integrated_fall(reference_vehicle, state, wind):
+    rho = 1.2
+    fence = Geofence(reference_vehicle, density_range_kg_m3=(rho, rho))
+    _, r_max, t = fence.predict(*state, wind_ne_mps=wind)
+    ref_max, ref_land, ref_t = _integrate_in_wind(reference_vehicle, list(state), wind, rho)
+    # DOP853 at rtol 1e-11 sampled at 2e4 points: fall time and landing to 1e-8.
+    assert t == pytest.approx(ref_t, rel=1e-8)
+    # The bound (module doc: the triangle of the path's chord and end tangents) is never inside
+    # the path, and its third corner lies off the path by at most the tangent's gap,
+    # u0 a* - s(a*) <= c u0^2 a*^2 / 2 with a* <= T/2.
+    u0 = math.hypot(state[3] - wind[0], state[4] - wind[1])
+    gap = fence.c_horizontal * u0 * u0 * t * t / 8.0
+    assert ref_max * (1 - 1e-8) <= r_max <= ref_max + gap + 1e-8
+    if state[0] * wind[0] + state[1] * wind[1] > 0 and ref_land == pytest.approx(ref_max, rel=1e-9):
+        # drifting away downwind, the landing point is the farthest: the bound is exact
+        assert r_max == pytest.approx(ref_land, rel=1e-8)
+
+
+def test_wind_moves_the_landing_point_by_the_air_mass(reference_vehicle):
+    # Hovering with the air mass (v = W): no airspeed, so the fall lands W T downwind, exactly.
+    fence = Geofence(reference_vehicle)
+    w = (1.5, -0.8)
+    _, r_max, t = fence.predict(0.0, 0.0, 100.0, w[0], w[1], 0.0, wind_ne_mps=w)
+    assert r_max == pytest.approx(math.hypot(*w) * t, rel=1e-12)
+    # Held still in that wind (v = 0), the air's drag on the small lateral area barely moves it
+    # over the fall: W T - ln(1 + x)/c = (x - ln(1 + x))/c with x = c W T = 0.06, 3 % of W T.
+    _, r_still, _ = fence.predict(0.0, 0.0, 100.0, 0.0, 0.0, 0.0, wind_ne_mps=w)
+    x = fence.c_horizontal * math.hypot(*w) * t
+    assert r_still == pytest.approx((x - math.log1p(x)) / fence.c_horizontal, rel=1e-9)
+    assert r_still < 0.05 * r_max
+    # And calm air is the old straight-line prediction, bit for bit.
+    assert fence.predict(1.0, 2.0, 50.0, 3.0, -1.0, 4.0, wind_ne_mps=(0.0, 0.0)) == fence.predict(
+        1.0, 2.0, 50.0, 3.0, -1.0, 4.0)
+
+
+def _integrate_glide(vehicle, state, wind_ne, q, rho):
+    """The unpowered airframe at a held attitude with the plant's body-axis drag (scipy reference)."""
+    from zgtool.dynamics.quaternion import rotation_matrix
+
+    air = vehicle.airframe
+    kz = rho * air.drag_coefficient * air.planform_area_m2 / (2 * air.mass_kg)
+    c = rho * air.lateral_drag_area_m2 / (2 * air.mass_kg)
+    rot = np.array(rotation_matrix(*q)).reshape(3, 3)
+
+    def rhs(_, x):
+        ub = rot.T @ (x[3:] - np.array([wind_ne[0], wind_ne[1], 0.0]))
+        f = -np.array([c, c, kz]) * ub * np.abs(ub)
+        return np.r_[x[3:], rot @ f + np.array([0.0, 0.0, G0])]
+
+    ground = lambda _, x: x[2]  # noqa: E731
+    ground.terminal, ground.direction = True, 1
+    sol = solve_ivp(rhs, (0, 200), state, events=ground, rtol=1e-11, atol=1e-11, dense_output=True,
+                    method="DOP853")
+    xs = sol.sol(np.linspace(0, sol.t_events[0][0], 20001))
+    return np.hypot(xs[0], xs[1]).max(), xs[0, -1], xs[1, -1]
+
+
+@pytest.mark.parametrize("tilt_deg, state, wind", [
+    (10.0, (0.0, 0.0, -120.0, 0.0, 0.0, 0.0), (0.0, 0.0)),        # from rest at the apex
+    (4.0, (1.0, 0.5, -50.0, 1.0, 0.5, -37.0), (1.5, 0.5)),        # in the boost, in wind
+    (38.0, (6.6, 4.1, -111.0, 2.2, 1.2, 9.0), (1.26, 0.76)),      # a faulted run's cut (seed 1, run 26)
+])
+def test_glide_at_the_held_attitude_equals_the_integrated_fall(reference_vehicle, tilt_deg, state, wind):
+    from zgtool.safety.glide import glide_radius
+
+    rho = 1.2
+    fence = Geofence(reference_vehicle, density_range_kg_m3=(rho, rho))
+    half = math.radians(tilt_deg) / 2.0
+    q = (math.cos(half), 0.0, math.sin(half), 0.0)   # pitched nose-up: the thrust axis (-z) leans south
+    r = glide_radius(*state, wind[0], wind[1], *q, fence.k_fall, fence.c_horizontal, G0)
+    ref, n_land, _ = _integrate_glide(reference_vehicle, list(state), wind, q, rho)
+    # RK4 at 0.2 s against DOP853: the fall's time constant V_t/g = 2.2 s leaves ~1e-4 of the
+    # excursion (module doc), and the landing is interpolated linearly in the last step: 2 cm.
+    assert r == pytest.approx(ref, abs=0.02)
+    if wind == (0.0, 0.0):
+        # falling, the planform's drag acts along the thrust axis: the glide goes the way it leans
+        # (south), over a tenth of the height at 10 deg
+        assert n_land < -0.1 * -state[2]
+
+
+def test_a_tilted_fall_is_the_farther_in_the_critical_test(reference_vehicle):
+    fence = Geofence(reference_vehicle)
+    state = ((10.0, 0.0, -110.0), (0.5, 0.0, 0.0))
+    level = fence.check(*state, q=(1.0, 0.0, 0.0, 0.0))
+    half = math.radians(20.0) / 2.0
+    outward = fence.check(*state, q=(math.cos(half), 0.0, -math.sin(half), 0.0))   # thrust axis leans out
+    inward = fence.check(*state, q=(math.cos(half), 0.0, math.sin(half), 0.0))
+    # 20 deg of held tilt glides about 16 m from 110 m (the scipy comparison above): out of the
+    # 25 m fence from 10 m leaning out, back across the launch point leaning in
+    assert level.inside_critical and not outward.inside_critical and inward.inside_critical
+    # the farther of the glide and the closed form: leaning in, the closed form's; level, the
+    # body-axis drag is the closed form's (velocity along one axis), which stays the bound
+    assert inward.predicted_max_radius_m == level.predicted_max_radius_m == fence.check(*state).predicted_max_radius_m
+
+
+def test_the_faulted_monte_carlo_cuts_fall_inside_the_fence(reference_vehicle):
+    # The two runs of the faulted Monte Carlo (seed 1) whose cut fell outside: run 198 (a slow
+    # servo in the boost, 1.93 m/s of wind: 26.1 m when the fall had no wind) and run 26 (a slow
+    # servo flipped the aborting vehicle to 38 deg, held as it fell: 40.3 m with the wind alone,
+    # the level fall's model put it at 24 m). With the wind and the held attitude's glide in the
+    # critical test both are cut where the fall stays inside (measured 24.5 and 11.8 m).
+    from zgtool.sim.montecarlo import load_dispersions, run_chunk
+    from zgtool.sim.simulator import SimConfig
+    from zgtool.tuning.defaults import resolve_gains
+
+    rows = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
+                     [26, 198], True)
+    for row in rows:
+        assert row["exit_status"] == "terminated" and row["inside_geofence"], row
+        assert row["max_radius_m"] < reference_vehicle.geofence.radius_m

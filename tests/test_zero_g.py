@@ -259,10 +259,10 @@ def test_simulate_budget_cli_writes_the_table_as_json(tmp_path):
 def test_the_observer_holds_the_window_in_gusts(reference_vehicle):
     # 0.3 m/s gusts (the Monte Carlo's calm day), no mean wind. Gusts are random, so the claim is
     # over seeds: with the disturbance observer the true level holds 1e-3 g for the required 4 s
-    # on at least five of six (measured: five, 3.3-6.8 s; the sixth meets a gust in the hover's
-    # wind estimate), the PI alone (the estimator learning in the coast) on at most two
-    # (measured: one, 1.8-4.4 s), and the observer lengthens the median window by over 2 s
-    # (measured: 6.2 s against 2.9 s).
+    # on all six (measured: 5.8-7.0 s; seed 1's hover reads a 0.76 m/s gust, which the drift's
+    # 0.5 m/s deadband leaves at a 0.26 m/s drift), the PI alone (the estimator learning in the
+    # coast) on at most two (measured: one, 1.8-4.4 s), and the observer lengthens the median
+    # window by over 2 s (measured: 6.6 s against 3.1 s).
     from zgtool.sim.run import fly
 
     gains = resolve_gains(reference_vehicle)
@@ -273,7 +273,7 @@ def test_the_observer_holds_the_window_in_gusts(reference_vehicle):
         on.append(fly(reference_vehicle, gains, cfg, seed=seed).score_true.longest_window_s)
         off.append(fly(reference_vehicle, dataclasses.replace(gains, observer_hz=0.0), cfg,
                        seed=seed).score_true.longest_window_s)
-    assert sum(w >= 4.0 for w in on) >= 5 and sum(w >= 4.0 for w in off) <= 2, (on, off)
+    assert all(w >= 4.0 for w in on) and sum(w >= 4.0 for w in off) <= 2, (on, off)
     assert np.median(on) - np.median(off) > 2.0, (on, off)
 
 

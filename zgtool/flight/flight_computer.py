@@ -46,11 +46,15 @@ MANUAL_BEFORE_SWITCH_S = 1.0
 #: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
 #: its effect on the rotors) is a force its model does not have.
 ESTIMATOR_CLEAR_M = 2.0
-#: Wind estimate error in calm air, measured on the reference boost (payload accelerometer, RTK
-#: velocity): 0.15-0.25 m/s at the coast's entry, more while it settles; the coast's drift starts
-#: above this (FlightComputer._drift_velocity; at 0.3 m/s a false drift cost the calm reference
-#: mission 16 % of its level, at 0.5 m/s nothing, and the cone caps the drift near 0.4 m/s anyway).
-WIND_DEADBAND_MPS = 0.3
+#: The coast's drift starts above this wind estimate (FlightComputer._drift_velocity). The
+#: estimate's error in calm air is 0.15-0.25 m/s (payload accelerometer, RTK velocity), but what
+#: the hover measures is the air at its end, gusts included: with the Monte Carlo's calm day
+#: (0.3 m/s gusts, correlated over 2 s, gone by the coast's end 8 s later) the six seeds of
+#: tests/test_zero_g.py read 0.06-0.34 m/s and one 0.76 m/s (a 2.5 sigma gust), whose false drift
+#: at a 0.3 m/s deadband cut that seed's level window from 6.9 to 3.3 s. At 0.5 m/s it holds 6.9 s,
+#: and the windy Monte Carlo loses nothing (seeds 1, 2, 3: 76.5, 80.5, 81.5 % of runs >= 4 s
+#: against 76.5, 80, 78 % at 0.3 m/s).
+WIND_DEADBAND_MPS = 0.5
 #: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
 WIND_SETTLE_S = 0.5
 #: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
@@ -229,7 +233,8 @@ class FlightComputer:
             vehicle, dt, SERVO_READBACK_SIGMA_US)
         self.servo_flags = (False,) * 4
         # the critical test keeps CRITICAL_MARGIN_M in hand for what its ballistic model leaves
-        # out (gusts, estimator error), as zgtool.safety.geofence asks
+        # out (gusts, estimator error), as zgtool.safety.geofence asks; it is given the wind
+        # estimate (_fence_wind) and the attitude (the glide, zgtool.safety.glide)
         self.geofence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
         self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
@@ -307,13 +312,21 @@ class FlightComputer:
             if rotor is not None:
                 self.faults_detected.append((rotor, t))
                 self.mission.abort(t, f"thrust fault on rotor {rotor}")
-        status = self.geofence.check(m.pos, m.vel)
+        status = self.geofence.check(m.pos, m.vel, self._fence_wind(), m.q)
         if not status.inside_critical:
             self.geofence_events.append((t, "critical volume breached: motors cut"))
             self.mission.terminate(t, "critical volume breached")
         elif not status.inside_nominal and self.mission.mode in ABORT_ON_NOMINAL_BREACH:
             self.geofence_events.append((t, "nominal volume breached: abort"))
             self.mission.abort(t, "nominal volume breached")
+
+    def _fence_wind(self) -> tuple[float, float]:
+        """Wind (N, E) the critical test carries the unpowered fall in: the estimate once it has
+        filtered WIND_SETTLE_S (calm before), without the drift's deadband (the fall takes 5-9 s,
+        so even 0.3 m/s is 2-3 m of the fence)."""
+        if self.wind.samples * self.dt < WIND_SETTLE_S:
+            return 0.0, 0.0
+        return self.wind.wind_ne
 
     def _collective(self, mode, m, rpy, alt, climb, density, ratio):
         """Total thrust (N, up) and roll/pitch setpoints for the mode."""

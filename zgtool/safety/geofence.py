@@ -5,17 +5,19 @@
   downwards: only a floor above 0 is checked.
 * Critical volume (seed: "the biggest subset of the geofence such that cutting power to the
   motors while in that critical volume ensures that the vehicle stays into the geofence"): the
-  states (position and velocity) from which the unpowered vehicle, a point mass under gravity and
-  drag, stays inside the geofence until it reaches the ground. Leaving it: cut the motors
-  (action "terminate").
+  states (position and velocity, in the flight computer's wind estimate) from which the unpowered
+  vehicle, a point mass under gravity and drag, stays inside the geofence until it reaches the
+  ground; given the attitude, also the glide at that attitude held (zgtool.safety.glide), the
+  farther of the two. Leaving it: cut the motors (action "terminate").
 * Nominal volume: a cone around the vertical nominal path, radius
   ``nominal_cone_base_radius_m + altitude tan(nominal_cone_half_angle_deg)``. Leaving it: abort
   the mission and re-centre (action "abort").
 
 The unpowered path in closed form (no integration). Drag as the brief's model: vertical
 1/2 rho C_d S w|w| from the vertical speed w (airframe.drag_coefficient, planform_area_m2),
-horizontal 1/2 rho (C_d S)_lat |v_h| v_h from the horizontal velocity (lateral_drag_area_m2).
-Then the horizontal path is a straight line along the initial v_h, and with k = rho C_d S/(2m),
+horizontal 1/2 rho (C_d S)_lat |u_h| u_h from the horizontal airspeed u_h = v_h - W
+(lateral_drag_area_m2). In calm air the horizontal path is a straight line along the initial v_h
+(the wind's path below), and with k = rho C_d S/(2m),
 c = rho (C_d S)_lat/(2m), q = sqrt(g k), V_t = sqrt(g/k) (J. R. Taylor, Classical Mechanics, 2005,
 sec. 2.4, quadratic air resistance; each solves dv/dt = -g -+ k v|v| or -c v^2 exactly):
 
@@ -23,7 +25,19 @@ sec. 2.4, quadratic air resistance; each solves dv/dt = -g -+ k v|v| or -c v^2 e
 * falling a height H from a downward speed w0 < V_t: w = V_t tanh(q t + phi), phi = atanh(w0/V_t),
   distance ln(cosh(q t + phi)/cosh phi)/k, so t = (acosh(cosh(phi) e^(kH)) - phi)/q;
   for w0 > V_t, w = V_t coth(q t + psi) and t = (asinh(sinh(psi) e^(kH)) - psi)/q;
-* horizontally: distance ln(1 + c v0 t)/c after t.
+* horizontally, relative to the air: distance ln(1 + c u0 t)/c after t from the air-relative
+  speed u0 (dv/dt = -c v^2 for the speed relative to the air, which the drag acts on).
+
+Wind: the air mass moves at a constant horizontal W (the flight computer's estimate), so the
+air-relative velocity u = v - W obeys the same ODE (dW/dt = 0) and keeps its direction e; the ground
+path is r(t) = r0 + W t + s(t) e with s(t) = ln(1 + c u0 t)/c, u0 = |v0 - W|. That is a curve, not a
+line: in the coordinates (t, s) it is the graph of a concave function, which lies inside the
+triangle of its chord and its tangents at both ends (slopes u0 at 0, u_T = u0/(1 + c u0 T) at the
+ground). The linear map (a, b) -> r0 + a W + b e carries it to a triangle in the plane with
+vertices r0, r0 + W T + s(T) e and r0 + a* v0, a* = T ((1 + x) ln(1 + x) - x)/x^2, x = c u0 T
+(where the tangents meet); the distance to the origin is convex, so its maximum over the path is
+at most the largest of the three (the third vertex adds at most c u0^2 T^2 / 8 or so beyond the
+path). Without wind the path is the old straight line and its ends bound it exactly.
 
 Density changes by 1.2 % over the 122 m ceiling (ISA). The prediction is made a bound over any
 density in [rho_min, rho_max] (ISA at the ceiling and at the ground, the ground at sea level as in
@@ -31,8 +45,9 @@ zgtool.vehicle.derived): the apex gain, the climb time and the horizontal distan
 density, the fall time rises with it, so rho_min is used for the climb and the horizontal drag and
 rho_max for the fall (by comparison of the ODEs, each is then an over-estimate of the excursion).
 Vertical and horizontal drag are independent here, as the brief models them; drag on the total
-speed would slow the vehicle more in both directions. Wind, rotor drag and tumbling are not modelled:
-``margin_m`` shrinks the fence for the critical test to cover them.
+speed would slow the vehicle more in both directions. Gusts about the wind, the wind estimate's
+error, rotor drag and tumbling are not modelled: ``margin_m`` shrinks the fence for the critical
+test to cover them.
 """
 
 from __future__ import annotations
@@ -46,6 +61,7 @@ from numba import njit
 from zgtool.atmosphere import isa_density
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
+from zgtool.safety.glide import glide_radius
 
 _TINY = 1e-12  # k H or k w^2/g below this: the drag correction is below round-off, use vacuum forms
 
@@ -89,9 +105,21 @@ def drift(speed_mps: float, time_s: float, c: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
+def tangent_meet(time_s: float, x: float) -> float:
+    """a* = T ((1 + x) ln(1 + x) - x) / x^2 (module doc), x = c u0 T >= 0: where the drift's
+    tangents at 0 and T meet. Below x = 1e-3 the series T (1/2 - x/6 + x^2/12) (error x^3/20,
+    below 1e-10 relative) avoids the cancellation."""
+    if x < 1e-3:
+        return time_s * (0.5 - x / 6.0 + x * x / 12.0)
+    return time_s * ((1.0 + x) * math.log1p(x) - x) / (x * x)
+
+
+@njit(cache=True, error_model="numpy")
 def predict_path(pos_n: float, pos_e: float, altitude_m: float, vel_n: float, vel_e: float, climb_mps: float,
-                 k_climb: float, k_fall: float, c_horizontal: float, g: float) -> tuple[float, float, float]:
-    """(apex_m, max_radius_m, fall_time_s) of the unpowered path from a state (module doc)."""
+                 k_climb: float, k_fall: float, c_horizontal: float, g: float, wind_n: float = 0.0,
+                 wind_e: float = 0.0) -> tuple[float, float, float]:
+    """(apex_m, max_radius_m, fall_time_s) of the unpowered path from a state, in a horizontal wind
+    (wind_n, wind_e) m/s (module doc)."""
     h = altitude_m if altitude_m > 0.0 else 0.0
     if climb_mps > 0.0:
         gain, t_up = climb(climb_mps, k_climb, g)
@@ -101,30 +129,44 @@ def predict_path(pos_n: float, pos_e: float, altitude_m: float, vel_n: float, ve
         apex = h
         t = fall_time(h, -climb_mps, k_fall, g)
     r0 = math.hypot(pos_n, pos_e)
-    speed = math.hypot(vel_n, vel_e)
-    if speed == 0.0:
-        return apex, r0, t
-    # Straight line from p0 along v_h; distance to the origin is convex along it, so the
-    # farthest point is one of the two ends.
-    d = drift(speed, t, c_horizontal) / speed
-    r1 = math.hypot(pos_n + d * vel_n, pos_e + d * vel_e)
-    return apex, (r0 if r0 > r1 else r1), t
+    if wind_n == 0.0 and wind_e == 0.0:
+        speed = math.hypot(vel_n, vel_e)
+        if speed == 0.0:
+            return apex, r0, t
+        # Straight line from p0 along v_h; distance to the origin is convex along it, so the
+        # farthest point is one of the two ends.
+        d = drift(speed, t, c_horizontal) / speed
+        r1 = math.hypot(pos_n + d * vel_n, pos_e + d * vel_e)
+        return apex, (r0 if r0 > r1 else r1), t
+    un, ue = vel_n - wind_n, vel_e - wind_e
+    speed = math.hypot(un, ue)
+    d = drift(speed, t, c_horizontal) / speed if speed > 0.0 else 0.0
+    r1 = math.hypot(pos_n + wind_n * t + d * un, pos_e + wind_e * t + d * ue)
+    a = tangent_meet(t, c_horizontal * speed * t)
+    r2 = math.hypot(pos_n + a * vel_n, pos_e + a * vel_e)
+    return apex, max(r0, r1, r2), t
 
 
 @njit(cache=True, error_model="numpy")
-def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float):
+def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float,
+             wn: float = 0.0, we: float = 0.0, held: bool = False, qw: float = 1.0, qx: float = 0.0,
+             qy: float = 0.0, qz: float = 0.0):
     """(inside, inside_critical, inside_nominal, radius, altitude, apex, max radius, fall time) of
-    one NED state; ``fence`` is ``Geofence.constants``. Plain floats in and out, compiled (as are
-    the path functions above), so one source serves ``check``, the track check and the compiled
-    closed loop (zgtool.sim.kernel)."""
+    one NED state in a horizontal wind (wn, we) m/s; ``fence`` is ``Geofence.constants``. With
+    ``held``, the attitude q (body -> NED) is known, and the max radius is also that of the glide
+    at that attitude, held (zgtool.safety.glide), whichever is farther.
+    Plain floats in and out, compiled (as are the path functions above), so one source serves
+    ``check``, the track check and the compiled closed loop (zgtool.sim.kernel)."""
     radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
     alt = -pd
-    r = math.hypot(pn, pe)
-    inside = r <= radius and alt <= ceiling and (floor <= 0.0 or alt >= floor)
-    apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g)
+    rad = math.hypot(pn, pe)
+    inside = rad <= radius and alt <= ceiling and (floor <= 0.0 or alt >= floor)
+    apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
+    if held and inside:
+        r_max = max(r_max, glide_radius(pn, pe, pd, vn, ve, vd, wn, we, qw, qx, qy, qz, k_fall, c_h, g))
     critical = inside and apex <= ceiling - margin and r_max <= radius - margin
-    nominal = inside and r <= cone0 + (alt if alt > 0.0 else 0.0) * slope
-    return inside, critical, nominal, r, alt, apex, r_max, t_fall
+    nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
+    return inside, critical, nominal, rad, alt, apex, r_max, t_fall
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,21 +239,28 @@ class Geofence:
                 self.g, self.k_climb, self.k_fall, self.c_horizontal)
 
     def predict(self, pos_n: float, pos_e: float, altitude_m: float, vel_n: float, vel_e: float,
-                climb_mps: float) -> tuple[float, float, float]:
-        """(apex_m, max_radius_m, fall_time_s) of the unpowered path from this state."""
+                climb_mps: float, wind_ne_mps: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float]:
+        """(apex_m, max_radius_m, fall_time_s) of the unpowered path from this state in a wind (N, E)."""
         return predict_path(pos_n, pos_e, altitude_m, vel_n, vel_e, climb_mps, self.k_climb, self.k_fall,
-                            self.c_horizontal, self.g)
+                            self.c_horizontal, self.g, float(wind_ne_mps[0]), float(wind_ne_mps[1]))
 
-    def check(self, pos_ned, vel_ned) -> GeofenceStatus:
-        """Classify one state (NED position in m and velocity in m/s, origin under the launch point)."""
+    def check(self, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0), q=None) -> GeofenceStatus:
+        """Classify one state (NED position in m and velocity in m/s, origin under the launch point)
+        in a horizontal wind (N, E) m/s: the flight computer gives its estimate. Given the attitude
+        quaternion ``q`` (w, x, y, z; body -> NED), the glide at that attitude counts too
+        (zgtool.safety.glide)."""
+        qq = (1.0, 0.0, 0.0, 0.0) if q is None else q
         inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(
             self.constants, float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2]),  # numpy in, plain bools out
-            float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2]))
+            float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2]), float(wind_ne_mps[0]), float(wind_ne_mps[1]),
+            q is not None, float(qq[0]), float(qq[1]), float(qq[2]), float(qq[3]))
         action = "terminate" if not critical else ("abort" if not nominal else "none")
         return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall)
 
-    def evaluate_track(self, t_s, pos_ned, vel_ned) -> GeofenceTrack:
-        """Check every sample of a flight: t_s (N,), positions and velocities (N, 3)."""
+    def evaluate_track(self, t_s, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0)) -> GeofenceTrack:
+        """Check every sample of a flight: t_s (N,), positions and velocities (N, 3), in one
+        horizontal wind (N, E) m/s over the whole flight (default calm: a log does not carry the
+        flight computer's estimate, which also changes while it is made in the hover)."""
         t = np.asarray(t_s, dtype=float)
         pos = np.asarray(pos_ned, dtype=float)
         vel = np.asarray(vel_ned, dtype=float)
@@ -221,19 +270,22 @@ class Geofence:
         bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1))
         if bad.any():
             raise ZgtoolError(f"geofence: non-finite position or velocity in row {int(np.argmax(bad))}")
-        first = _first_breaches_k(self.constants, pos, vel)
+        wn, we = float(wind_ne_mps[0]), float(wind_ne_mps[1])
+        if not (math.isfinite(wn) and math.isfinite(we)):
+            raise ZgtoolError(f"geofence: non-finite wind {wind_ne_mps}")
+        first = _first_breaches_k(self.constants, pos, vel, wn, we)
         when = [None if i < 0 else float(t[i]) for i in first]
         return GeofenceTrack(when[0] is None, float(np.hypot(pos[:, 0], pos[:, 1]).max()),
                              float((-pos[:, 2]).max()), when[0], when[1], when[2])
 
 
 @njit(cache=True, error_model="numpy")
-def _first_breaches_k(fence, pos, vel):
+def _first_breaches_k(fence, pos, vel, wn, we):
     """Index of the first sample outside the geofence, the critical and the nominal volume (-1: none)."""
     first = np.full(3, -1)
     for i in range(pos.shape[0]):
         inside, critical, nominal = classify(fence, pos[i, 0], pos[i, 1], pos[i, 2], vel[i, 0], vel[i, 1],
-                                             vel[i, 2])[:3]
+                                             vel[i, 2], wn, we)[:3]
         for j, ok in enumerate((inside, critical, nominal)):
             if not ok and first[j] < 0:
                 first[j] = i

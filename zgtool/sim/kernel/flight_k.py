@@ -137,7 +137,9 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
         if rotor != 0:
             _append(fs, FS.N_FAULTS, faults, rotor, t)
             abort(fs, ev, t, REASON_THRUST, float(rotor))
-    critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3])
+    settled = fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S   # FlightComputer._fence_wind
+    wn, we = (fs[FS.W_N], fs[FS.W_E]) if settled else (0.0, 0.0)
+    critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3], wn, we, m[M_Q:M_Q + 4])
     mode = int(fs[FS.MODE])
     if not critical:
         _append(fs, FS.N_FENCE, fence, t, FENCE_CRITICAL)

@@ -189,10 +189,11 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
 # --- layered geofence (Geofence.check) ----------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def geofence_check(fp, pos, vel):
-    """Geofence.check: (inside the critical volume, inside the nominal volume), by the fence's own
-    compiled ``classify``."""
+def geofence_check(fp, pos, vel, wind_n, wind_e, q):
+    """Geofence.check in a wind (N, E) at the attitude q: (inside the critical volume, inside the
+    nominal volume), by the fence's own compiled ``classify``."""
     fence = (fp[FP.G_RADIUS], fp[FP.G_CEILING], fp[FP.G_FLOOR], fp[FP.G_MARGIN], fp[FP.G_CONE0], fp[FP.G_SLOPE],
              fp[FP.G_G], fp[FP.G_K_CLIMB], fp[FP.G_K_FALL], fp[FP.G_C_HORIZONTAL])
-    out = classify(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2])
+    out = classify(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], wind_n, wind_e, True,
+                   q[0], q[1], q[2], q[3])
     return out[1], out[2]
