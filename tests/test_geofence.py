@@ -284,7 +284,7 @@ def test_glide_at_the_held_attitude_equals_the_integrated_fall(reference_vehicle
         assert n_land < -0.1 * -state[2]
 
 
-def test_a_tilted_fall_is_the_farther_in_the_critical_test(reference_vehicle):
+def test_a_tilted_fall_glides_out_of_the_fence(reference_vehicle):
     fence = Geofence(reference_vehicle)
     state = ((10.0, 0.0, -110.0), (0.5, 0.0, 0.0))
     level = fence.check(*state, q=(1.0, 0.0, 0.0, 0.0))
@@ -292,11 +292,17 @@ def test_a_tilted_fall_is_the_farther_in_the_critical_test(reference_vehicle):
     outward = fence.check(*state, q=(math.cos(half), 0.0, -math.sin(half), 0.0))   # thrust axis leans out
     inward = fence.check(*state, q=(math.cos(half), 0.0, math.sin(half), 0.0))
     # 20 deg of held tilt glides about 16 m from 110 m (the scipy comparison above): out of the
-    # 25 m fence from 10 m leaning out, back across the launch point leaning in
-    assert level.inside_critical and not outward.inside_critical and inward.inside_critical
-    # the farther of the glide and the closed form: leaning in, the closed form's; level, the
-    # body-axis drag is the closed form's (velocity along one axis), which stays the bound
-    assert inward.predicted_max_radius_m == level.predicted_max_radius_m == fence.check(*state).predicted_max_radius_m
+    # 25 m fence from 10 m leaning out, back across the launch point leaning in; the level fall
+    # is the same for all three (the closed form has no attitude)
+    assert level.inside_critical and outward.inside_critical and inward.inside_critical
+    assert level.inside_glide and not outward.inside_glide and inward.inside_glide
+    assert outward.predicted_glide_radius_m > fence.radius_m > inward.predicted_glide_radius_m
+    # level, the body-axis drag is the closed form's (velocity along one axis; RK4 at 0.2 s, the
+    # closed form at the fall's drag for the whole path: 1 % apart)
+    assert level.predicted_glide_radius_m == pytest.approx(level.predicted_max_radius_m, rel=0.01)
+    # without an attitude there is no glide to judge
+    bare = fence.check(*state)
+    assert bare.inside_glide and math.isnan(bare.predicted_glide_radius_m)
 
 
 def test_the_faulted_monte_carlo_cuts_fall_inside_the_fence(reference_vehicle):
@@ -304,7 +310,7 @@ def test_the_faulted_monte_carlo_cuts_fall_inside_the_fence(reference_vehicle):
     # servo in the boost, 1.93 m/s of wind: 26.1 m when the fall had no wind) and run 26 (a slow
     # servo flipped the aborting vehicle to 38 deg, held as it fell: 40.3 m with the wind alone,
     # the level fall's model put it at 24 m). With the wind and the held attitude's glide in the
-    # critical test both are cut where the fall stays inside (measured 24.5 and 11.8 m).
+    # critical test both are cut where the fall stays inside (measured 24.5 and 13.1 m).
     from zgtool.sim.montecarlo import load_dispersions, run_chunk
     from zgtool.sim.simulator import SimConfig
     from zgtool.tuning.defaults import resolve_gains

@@ -7,8 +7,9 @@
   motors while in that critical volume ensures that the vehicle stays into the geofence"): the
   states (position and velocity, in the flight computer's wind estimate) from which the unpowered
   vehicle, a point mass under gravity and drag, stays inside the geofence until it reaches the
-  ground; given the attitude, also the glide at that attitude held (zgtool.safety.glide), the
-  farther of the two. Leaving it: cut the motors (action "terminate").
+  ground. Leaving it: cut the motors (action "terminate"). Given the attitude, ``check`` also
+  judges the glide at that attitude held (zgtool.safety.glide), on which the flight computer cuts
+  once it persists.
 * Nominal volume: a cone around the vertical nominal path, radius
   ``nominal_cone_base_radius_m + altitude tan(nominal_cone_half_angle_deg)``. Leaving it: abort
   the mission and re-centre (action "abort").
@@ -149,30 +150,35 @@ def predict_path(pos_n: float, pos_e: float, altitude_m: float, vel_n: float, ve
 
 @njit(cache=True, error_model="numpy")
 def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float,
-             wn: float = 0.0, we: float = 0.0, held: bool = False, qw: float = 1.0, qx: float = 0.0,
-             qy: float = 0.0, qz: float = 0.0):
+             wn: float = 0.0, we: float = 0.0):
     """(inside, inside_critical, inside_nominal, radius, altitude, apex, max radius, fall time) of
-    one NED state in a horizontal wind (wn, we) m/s; ``fence`` is ``Geofence.constants``. With
-    ``held``, the attitude q (body -> NED) is known, and the max radius is also that of the glide
-    at that attitude, held (zgtool.safety.glide), whichever is farther.
-    Plain floats in and out, compiled (as are the path functions above), so one source serves
-    ``check``, the track check and the compiled closed loop (zgtool.sim.kernel)."""
+    one NED state in a horizontal wind (wn, we) m/s; ``fence`` is ``Geofence.constants``. Plain
+    floats in and out, compiled (as are the path functions above), so one source serves ``check``,
+    the track check and the compiled closed loop (zgtool.sim.kernel)."""
     radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
     alt = -pd
     rad = math.hypot(pn, pe)
     inside = rad <= radius and alt <= ceiling and (floor <= 0.0 or alt >= floor)
     apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
-    if held and inside:
-        r_max = max(r_max, glide_radius(pn, pe, pd, vn, ve, vd, wn, we, qw, qx, qy, qz, k_fall, c_h, g))
     critical = inside and apex <= ceiling - margin and r_max <= radius - margin
     nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
     return inside, critical, nominal, rad, alt, apex, r_max, t_fall
 
 
+@njit(cache=True, error_model="numpy")
+def glide_check(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float, wn: float,
+                we: float, qw: float, qx: float, qy: float, qz: float) -> tuple[bool, float]:
+    """(inside, max radius) of the glide at the attitude q (body -> NED) held, in the wind (wn, we):
+    inside the fence less the margin (zgtool.safety.glide)."""
+    radius, margin, g, k_fall, c_h = fence[0], fence[3], fence[6], fence[8], fence[9]
+    r = glide_radius(pn, pe, pd, vn, ve, vd, wn, we, qw, qx, qy, qz, k_fall, c_h, g)
+    return r <= radius - margin, r
+
+
 @dataclass(frozen=True, slots=True)
 class GeofenceStatus:
     inside_geofence: bool
-    inside_critical: bool     #: cutting power now keeps the vehicle inside the geofence
+    inside_critical: bool     #: cutting power now keeps the vehicle inside the geofence (level fall)
     inside_nominal: bool
     action: str               #: "none", "abort" (nominal breach) or "terminate" (critical breach)
     radius_m: float
@@ -180,6 +186,9 @@ class GeofenceStatus:
     predicted_apex_m: float          #: of the unpowered path from here
     predicted_max_radius_m: float    #: of the unpowered path from here, to the ground
     predicted_fall_time_s: float     #: until the unpowered path reaches the ground
+    #: the glide at the attitude held stays inside (True when no attitude was given)
+    inside_glide: bool = True
+    predicted_glide_radius_m: float = math.nan   #: of the glide at the attitude held, to the ground
 
     def to_dict(self) -> dict:
         return {f: getattr(self, f) for f in self.__slots__}
@@ -247,15 +256,17 @@ class Geofence:
     def check(self, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0), q=None) -> GeofenceStatus:
         """Classify one state (NED position in m and velocity in m/s, origin under the launch point)
         in a horizontal wind (N, E) m/s: the flight computer gives its estimate. Given the attitude
-        quaternion ``q`` (w, x, y, z; body -> NED), the glide at that attitude counts too
-        (zgtool.safety.glide)."""
-        qq = (1.0, 0.0, 0.0, 0.0) if q is None else q
-        inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(
-            self.constants, float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2]),  # numpy in, plain bools out
-            float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2]), float(wind_ne_mps[0]), float(wind_ne_mps[1]),
-            q is not None, float(qq[0]), float(qq[1]), float(qq[2]), float(qq[3]))
+        quaternion ``q`` (w, x, y, z; body -> NED), also the glide at that attitude held
+        (zgtool.safety.glide; the flight computer cuts on it once it persists)."""
+        p = tuple(float(x) for x in pos_ned[:3])   # numpy in, plain bools out
+        v = tuple(float(x) for x in vel_ned[:3])
+        w = (float(wind_ne_mps[0]), float(wind_ne_mps[1]))
+        inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(self.constants, *p, *v, *w)
+        glide_ok, r_glide = True, math.nan
+        if q is not None and inside:
+            glide_ok, r_glide = glide_check(self.constants, *p, *v, *w, *(float(x) for x in q))
         action = "terminate" if not critical else ("abort" if not nominal else "none")
-        return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall)
+        return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall, glide_ok, r_glide)
 
     def evaluate_track(self, t_s, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0)) -> GeofenceTrack:
         """Check every sample of a flight: t_s (N,), positions and velocities (N, 3), in one

@@ -11,7 +11,7 @@ at 4 deg, 15.5 m at 10 deg; a faulted Monte Carlo run cut at 38 deg of tilt land
 where the level model put it (40 m from the launch point, fence 25 m).
 
 So the critical test also flies the fall as the plant's body-axis drag has it, from the measured
-state at the measured attitude, held, in the wind estimate, and takes the farther of the two. The
+state at the measured attitude, held, in the wind estimate. The
 ODE (NED, per unit mass; u = R^T (v - W) the body airspeed, R = R(q) body -> NED):
 
     dv/dt = g e_d + R (-c u_x |u_x|, -c u_y |u_y|, -k u_z |u_z|),
@@ -28,7 +28,8 @@ The body rates are left out (the attitude held): carried over the fall at the gy
 attitude loop's 0.1-0.2 rad/s in a healthy windy boost turned into 60-100 deg of tilt and a
 24 m glide, and the test cut that flight at the coast's entry (measured, 1.5 m/s of wind, seed 0).
 Held, the attitude over-predicts a vehicle that wobbles as it is cut (a lost rotor: a glide of
-27 m predicted, 5.8 m flown, Monte Carlo seed 1 run 54), which costs some aborts a cut instead.
+27 m predicted, 5.8 m flown, Monte Carlo seed 1 run 54), so the flight computer cuts on the glide
+only once it has left the fence for a while (flight_computer.GLIDE_PERSIST_S).
 """
 
 from __future__ import annotations
