@@ -239,84 +239,15 @@ def test_wind_moves_the_landing_point_by_the_air_mass(reference_vehicle):
         1.0, 2.0, 50.0, 3.0, -1.0, 4.0)
 
 
-def _integrate_glide(vehicle, state, wind_ne, q, rho):
-    """The unpowered airframe at a held attitude with the plant's body-axis drag (scipy reference)."""
-    from zgtool.dynamics.quaternion import rotation_matrix
-
-    air = vehicle.airframe
-    kz = rho * air.drag_coefficient * air.planform_area_m2 / (2 * air.mass_kg)
-    c = rho * air.lateral_drag_area_m2 / (2 * air.mass_kg)
-    rot = np.array(rotation_matrix(*q)).reshape(3, 3)
-
-    def rhs(_, x):
-        ub = rot.T @ (x[3:] - np.array([wind_ne[0], wind_ne[1], 0.0]))
-        f = -np.array([c, c, kz]) * ub * np.abs(ub)
-        return np.r_[x[3:], rot @ f + np.array([0.0, 0.0, G0])]
-
-    ground = lambda _, x: x[2]  # noqa: E731
-    ground.terminal, ground.direction = True, 1
-    sol = solve_ivp(rhs, (0, 200), state, events=ground, rtol=1e-11, atol=1e-11, dense_output=True,
-                    method="DOP853")
-    xs = sol.sol(np.linspace(0, sol.t_events[0][0], 20001))
-    return np.hypot(xs[0], xs[1]).max(), xs[0, -1], xs[1, -1]
-
-
-@pytest.mark.parametrize("tilt_deg, state, wind", [
-    (10.0, (0.0, 0.0, -120.0, 0.0, 0.0, 0.0), (0.0, 0.0)),        # from rest at the apex
-    (4.0, (1.0, 0.5, -50.0, 1.0, 0.5, -37.0), (1.5, 0.5)),        # in the boost, in wind
-    (38.0, (6.6, 4.1, -111.0, 2.2, 1.2, 9.0), (1.26, 0.76)),      # a faulted run's cut (seed 1, run 26)
-])
-def test_glide_at_the_held_attitude_equals_the_integrated_fall(reference_vehicle, tilt_deg, state, wind):
-    from zgtool.safety.glide import glide_radius
-
-    rho = 1.2
-    fence = Geofence(reference_vehicle, density_range_kg_m3=(rho, rho))
-    half = math.radians(tilt_deg) / 2.0
-    q = (math.cos(half), 0.0, math.sin(half), 0.0)   # pitched nose-up: the thrust axis (-z) leans south
-    r = glide_radius(*state, wind[0], wind[1], *q, fence.k_fall, fence.c_horizontal, G0)
-    ref, n_land, _ = _integrate_glide(reference_vehicle, list(state), wind, q, rho)
-    # RK4 at 0.2 s against DOP853: the fall's time constant V_t/g = 2.2 s leaves ~1e-4 of the
-    # excursion (module doc), and the landing is interpolated linearly in the last step: 2 cm.
-    assert r == pytest.approx(ref, abs=0.02)
-    if wind == (0.0, 0.0):
-        # falling, the planform's drag acts along the thrust axis: the glide goes the way it leans
-        # (south), over a tenth of the height at 10 deg
-        assert n_land < -0.1 * -state[2]
-
-
-def test_a_tilted_fall_glides_out_of_the_fence(reference_vehicle):
-    fence = Geofence(reference_vehicle)
-    state = ((10.0, 0.0, -110.0), (0.5, 0.0, 0.0))
-    level = fence.check(*state, q=(1.0, 0.0, 0.0, 0.0))
-    half = math.radians(20.0) / 2.0
-    outward = fence.check(*state, q=(math.cos(half), 0.0, -math.sin(half), 0.0))   # thrust axis leans out
-    inward = fence.check(*state, q=(math.cos(half), 0.0, math.sin(half), 0.0))
-    # 20 deg of held tilt glides about 16 m from 110 m (the scipy comparison above): out of the
-    # 25 m fence from 10 m leaning out, back across the launch point leaning in; the level fall
-    # is the same for all three (the closed form has no attitude)
-    assert level.inside_critical and outward.inside_critical and inward.inside_critical
-    assert level.inside_glide and not outward.inside_glide and inward.inside_glide
-    assert outward.predicted_glide_radius_m > fence.radius_m > inward.predicted_glide_radius_m
-    # level, the body-axis drag is the closed form's (velocity along one axis; RK4 at 0.2 s, the
-    # closed form at the fall's drag for the whole path: 1 % apart)
-    assert level.predicted_glide_radius_m == pytest.approx(level.predicted_max_radius_m, rel=0.01)
-    # without an attitude there is no glide to judge
-    bare = fence.check(*state)
-    assert bare.inside_glide and math.isnan(bare.predicted_glide_radius_m)
-
-
-def test_the_faulted_monte_carlo_cuts_fall_inside_the_fence(reference_vehicle):
-    # The two runs of the faulted Monte Carlo (seed 1) whose cut fell outside: run 198 (a slow
-    # servo in the boost, 1.93 m/s of wind: 26.1 m when the fall had no wind) and run 26 (a slow
-    # servo flipped the aborting vehicle to 38 deg, held as it fell: 40.3 m with the wind alone,
-    # the level fall's model put it at 24 m). With the wind and the held attitude's glide in the
-    # critical test both are cut where the fall stays inside (measured 24.5 and 13.1 m).
+def test_the_faulted_monte_carlo_cut_in_the_wind_falls_inside_the_fence(reference_vehicle):
+    # Run 198 of the faulted Monte Carlo (seed 1): a slow servo 1 s into the boost, 1.93 m/s of
+    # wind. With a calm fall in the critical test it was cut late and drifted to 26.1 m of the
+    # 25 m fence; with the wind estimate in the fall it is cut a tick earlier, inside (24.5 m).
     from zgtool.sim.montecarlo import load_dispersions, run_chunk
     from zgtool.sim.simulator import SimConfig
     from zgtool.tuning.defaults import resolve_gains
 
-    rows = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
-                     [26, 198], True)
-    for row in rows:
-        assert row["exit_status"] == "terminated" and row["inside_geofence"], row
-        assert row["max_radius_m"] < reference_vehicle.geofence.radius_m
+    (row,) = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
+                       [198], True)
+    assert row["exit_status"] == "terminated" and row["inside_geofence"], row
+    assert row["max_radius_m"] < reference_vehicle.geofence.radius_m

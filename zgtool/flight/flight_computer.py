@@ -41,12 +41,6 @@ DRAG_UNCERTAINTY = 0.3
 #: servo kept the boost's excess thrust on long enough to carry the apex past the ceiling margin
 #: and the critical test cut the motors (it costs the nominal coast 1.6 m of apex, 0.1 s).
 PLAN_TAU_TOLERANCE = TAU_TOLERANCE
-#: The critical test cuts on the glide at the held attitude (zgtool.safety.glide) once it has
-#: left the fence this long (s): a tilt that holds is a glide, a wobble is not (a vehicle shaking
-#: on a lost rotor swings through 40 deg at 1-2 Hz, and cut at its swing's end it falls tumbling:
-#: 27 m predicted, 5.8 m flown). The thrust monitor's own persistence (ThrustMonitor.PERSISTENCE_S),
-#: so a rotor loss is flagged before the glide's cut.
-GLIDE_PERSIST_S = ThrustMonitor.PERSISTENCE_S
 #: Time on the ground in manual before the pilot flips the mission switch (s).
 MANUAL_BEFORE_SWITCH_S = 1.0
 #: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
@@ -239,8 +233,8 @@ class FlightComputer:
             vehicle, dt, SERVO_READBACK_SIGMA_US)
         self.servo_flags = (False,) * 4
         # the critical test keeps CRITICAL_MARGIN_M in hand for what its ballistic model leaves
-        # out (gusts, estimator error), as zgtool.safety.geofence asks; it is given the wind
-        # estimate (_fence_wind) and the attitude (the glide, zgtool.safety.glide, GLIDE_PERSIST_S)
+        # out (gusts, estimator error, the attitude), as zgtool.safety.geofence asks; it is given
+        # the wind estimate (_fence_wind)
         self.geofence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
         self.thrust_monitor = ThrustMonitor(vehicle, model, dt) if not model.fixed_pitch else None
         # the compensator leads a servo's lag; a fixed-pitch motor's speed command gets no lead
@@ -256,7 +250,6 @@ class FlightComputer:
         # axes and a lateral drag area to invert (without them the boost starts from the ground)
         self.boosting = vehicle.payload_accelerometer is None or af.lateral_drag_area_m2 <= 0.0
         self.hover_ticks = 0
-        self.glide_s = 0.0   # how long the glide at the held attitude has left the fence (s)
         self.faults_detected: list[tuple[int, float]] = []
         self.geofence_events: list[tuple[float, str]] = []
         self.last_commands = [vehicle.servo.neutral_us] * 4
@@ -319,9 +312,8 @@ class FlightComputer:
             if rotor is not None:
                 self.faults_detected.append((rotor, t))
                 self.mission.abort(t, f"thrust fault on rotor {rotor}")
-        status = self.geofence.check(m.pos, m.vel, self._fence_wind(), m.q)
-        self.glide_s = 0.0 if status.inside_glide else self.glide_s + self.dt
-        if not status.inside_critical or self.glide_s >= GLIDE_PERSIST_S - 1e-9 * self.dt:
+        status = self.geofence.check(m.pos, m.vel, self._fence_wind())
+        if not status.inside_critical:
             self.geofence_events.append((t, "critical volume breached: motors cut"))
             self.mission.terminate(t, "critical volume breached")
         elif not status.inside_nominal and self.mission.mode in ABORT_ON_NOMINAL_BREACH:

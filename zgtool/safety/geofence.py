@@ -7,9 +7,7 @@
   motors while in that critical volume ensures that the vehicle stays into the geofence"): the
   states (position and velocity, in the flight computer's wind estimate) from which the unpowered
   vehicle, a point mass under gravity and drag, stays inside the geofence until it reaches the
-  ground. Leaving it: cut the motors (action "terminate"). Given the attitude, ``check`` also
-  judges the glide at that attitude held (zgtool.safety.glide), on which the flight computer cuts
-  once it persists.
+  ground. Leaving it: cut the motors (action "terminate").
 * Nominal volume: a cone around the vertical nominal path, radius
   ``nominal_cone_base_radius_m + altitude tan(nominal_cone_half_angle_deg)``. Leaving it: abort
   the mission and re-centre (action "abort").
@@ -47,9 +45,15 @@ density, the fall time rises with it, so rho_min is used for the climb and the h
 rho_max for the fall (by comparison of the ODEs, each is then an over-estimate of the excursion).
 Vertical and horizontal drag are independent here, as the brief models them; drag on the total
 speed would slow the vehicle more in both directions. Gusts about the wind, the wind estimate's
-error, rotor drag and tumbling are not modelled: ``margin_m`` shrinks the fence for the critical
-test to cover them.
-"""
+error and rotor drag are not modelled: ``margin_m`` shrinks the fence for the critical test to
+cover them. Nor is the attitude, which no margin of a metre covers: the simulator's plant puts
+its drag on the body axes, so a vehicle cut while tilted falls gliding (the planform's drag
+pushes sideways, and the lateral drag area that would stop it is 0.4 of it): from rest at 120 m
+at a held tilt, 2 m at 1 deg, 7.5 m at 4 deg, 15.5 m at 10 deg (RK4 of the body-axis ODE). A
+test of that glide at the held attitude, cutting once it had left the fence for 0.15 s, was
+flown in the faulted Monte Carlo of seeds 1-3 and dropped: as many runs stayed inside as with
+this fall alone (599 of 600), at 23-27 more cuts of aborting vehicles per 200 (a wobble is not a
+held tilt: a lost rotor's 40 deg swing, cut at its end, predicted 27 m and flew 5.8 m)."""
 
 from __future__ import annotations
 
@@ -62,7 +66,6 @@ from numba import njit
 from zgtool.atmosphere import isa_density
 from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
-from zgtool.safety.glide import glide_radius
 
 _TINY = 1e-12  # k H or k w^2/g below this: the drag correction is below round-off, use vacuum forms
 
@@ -165,20 +168,10 @@ def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float
     return inside, critical, nominal, rad, alt, apex, r_max, t_fall
 
 
-@njit(cache=True, error_model="numpy")
-def glide_check(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float, wn: float,
-                we: float, qw: float, qx: float, qy: float, qz: float) -> tuple[bool, float]:
-    """(inside, max radius) of the glide at the attitude q (body -> NED) held, in the wind (wn, we):
-    inside the fence less the margin (zgtool.safety.glide)."""
-    radius, margin, g, k_fall, c_h = fence[0], fence[3], fence[6], fence[8], fence[9]
-    r = glide_radius(pn, pe, pd, vn, ve, vd, wn, we, qw, qx, qy, qz, k_fall, c_h, g)
-    return r <= radius - margin, r
-
-
 @dataclass(frozen=True, slots=True)
 class GeofenceStatus:
     inside_geofence: bool
-    inside_critical: bool     #: cutting power now keeps the vehicle inside the geofence (level fall)
+    inside_critical: bool     #: cutting power now keeps the vehicle inside the geofence
     inside_nominal: bool
     action: str               #: "none", "abort" (nominal breach) or "terminate" (critical breach)
     radius_m: float
@@ -186,9 +179,6 @@ class GeofenceStatus:
     predicted_apex_m: float          #: of the unpowered path from here
     predicted_max_radius_m: float    #: of the unpowered path from here, to the ground
     predicted_fall_time_s: float     #: until the unpowered path reaches the ground
-    #: the glide at the attitude held stays inside (True when no attitude was given)
-    inside_glide: bool = True
-    predicted_glide_radius_m: float = math.nan   #: of the glide at the attitude held, to the ground
 
     def to_dict(self) -> dict:
         return {f: getattr(self, f) for f in self.__slots__}
@@ -253,20 +243,14 @@ class Geofence:
         return predict_path(pos_n, pos_e, altitude_m, vel_n, vel_e, climb_mps, self.k_climb, self.k_fall,
                             self.c_horizontal, self.g, float(wind_ne_mps[0]), float(wind_ne_mps[1]))
 
-    def check(self, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0), q=None) -> GeofenceStatus:
+    def check(self, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0)) -> GeofenceStatus:
         """Classify one state (NED position in m and velocity in m/s, origin under the launch point)
-        in a horizontal wind (N, E) m/s: the flight computer gives its estimate. Given the attitude
-        quaternion ``q`` (w, x, y, z; body -> NED), also the glide at that attitude held
-        (zgtool.safety.glide; the flight computer cuts on it once it persists)."""
-        p = tuple(float(x) for x in pos_ned[:3])   # numpy in, plain bools out
-        v = tuple(float(x) for x in vel_ned[:3])
-        w = (float(wind_ne_mps[0]), float(wind_ne_mps[1]))
-        inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(self.constants, *p, *v, *w)
-        glide_ok, r_glide = True, math.nan
-        if q is not None and inside:
-            glide_ok, r_glide = glide_check(self.constants, *p, *v, *w, *(float(x) for x in q))
+        in a horizontal wind (N, E) m/s: the flight computer gives its estimate."""
+        inside, critical, nominal, r, alt, apex, r_max, t_fall = classify(
+            self.constants, float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2]),  # numpy in, plain bools out
+            float(vel_ned[0]), float(vel_ned[1]), float(vel_ned[2]), float(wind_ne_mps[0]), float(wind_ne_mps[1]))
         action = "terminate" if not critical else ("abort" if not nominal else "none")
-        return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall, glide_ok, r_glide)
+        return GeofenceStatus(inside, critical, nominal, action, r, alt, apex, r_max, t_fall)
 
     def evaluate_track(self, t_s, pos_ned, vel_ned, wind_ne_mps: tuple[float, float] = (0.0, 0.0)) -> GeofenceTrack:
         """Check every sample of a flight: t_s (N,), positions and velocities (N, 3), in one

@@ -13,8 +13,7 @@ from zgtool.constants import G0
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
 from zgtool.flight import flight_computer
 from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, ESTIMATOR_CLEAR_M,
-                                           GLIDE_PERSIST_S, GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M,
-                                           HOVER_WIND_S,
+                                           GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_DEADBAND_MPS, WIND_SETTLE_S)
 from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, drift_acceleration, inverse_position,
                                          lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
@@ -140,11 +139,9 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
             abort(fs, ev, t, REASON_THRUST, float(rotor))
     settled = fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S   # FlightComputer._fence_wind
     wn, we = (fs[FS.W_N], fs[FS.W_E]) if settled else (0.0, 0.0)
-    critical, nominal, glide_ok = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3], wn, we,
-                                                 m[M_Q:M_Q + 4])
-    fs[FS.GLIDE_S] = 0.0 if glide_ok else fs[FS.GLIDE_S] + fp[FP.DT]
+    critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3], wn, we)
     mode = int(fs[FS.MODE])
-    if not critical or fs[FS.GLIDE_S] >= GLIDE_PERSIST_S - 1e-9 * fp[FP.DT]:
+    if not critical:
         _append(fs, FS.N_FENCE, fence, t, FENCE_CRITICAL)
         terminate(fs, ev, t, REASON_CRITICAL)
     elif not nominal and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING):

@@ -82,8 +82,6 @@ FS = _layout("FS", [
     ("D_STARTED", 1), ("D_PLAY", 4), ("D_POS", 4), ("D_RUN", 4), ("D_FIRST", 4), ("D_DETECTED", 4), ("D_BOUND", 4),
     ("D_K", 1),
     ("M_RES", 3), ("M_PREV_GYRO", 3), ("M_HAS_PREV", 1), ("M_EXCEED", 1), ("M_FLAGGED", 1),
-    # time the glide at the held attitude has left the fence (FlightComputer.glide_s)
-    ("GLIDE_S", 1),
     # event counters (rows used in the event arrays)
     ("N_EVENTS", 1), ("N_FENCE", 1), ("N_FAULTS", 1),
 ])

@@ -115,7 +115,6 @@ def flight_state(prep) -> np.ndarray:
         fs[FS.E_P + 3 * i:FS.E_P + 3 * i + 3] = row
     fs[FS.LAST_CMD:FS.LAST_CMD + 4] = fc.last_commands
     fs[[FS.BOOSTING, FS.HOVER_TICKS]] = (fc.boosting, fc.hover_ticks)
-    fs[FS.GLIDE_S] = fc.glide_s
     return fs
 
 

@@ -15,7 +15,7 @@ from zgtool.flight import mission
 from zgtool.flight.mission import BRAKE_MARGIN_M, BRAKE_THRUST_FRACTION, SETTLE_TIME_S
 from zgtool.models.servo import _lag_step_k, _play_step_k
 from zgtool.modes import MissionMode
-from zgtool.safety.geofence import classify, glide_check
+from zgtool.safety.geofence import classify
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.sim.kernel.layout import EV_ABORT, EV_TERMINATE, FP, FS
 
@@ -189,15 +189,10 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
 # --- layered geofence (Geofence.check) ----------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def geofence_check(fp, pos, vel, wind_n, wind_e, q):
-    """Geofence.check in a wind (N, E) at the attitude q: (inside the critical volume, inside the
-    nominal volume, the glide at the held attitude inside), by the fence's own compiled
-    ``classify`` and ``glide_check``."""
+def geofence_check(fp, pos, vel, wind_n, wind_e):
+    """Geofence.check in a wind (N, E): (inside the critical volume, inside the nominal volume), by
+    the fence's own compiled ``classify``."""
     fence = (fp[FP.G_RADIUS], fp[FP.G_CEILING], fp[FP.G_FLOOR], fp[FP.G_MARGIN], fp[FP.G_CONE0], fp[FP.G_SLOPE],
              fp[FP.G_G], fp[FP.G_K_CLIMB], fp[FP.G_K_FALL], fp[FP.G_C_HORIZONTAL])
     out = classify(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], wind_n, wind_e)
-    glide_ok = True
-    if out[0]:
-        glide_ok = glide_check(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], wind_n, wind_e,
-                               q[0], q[1], q[2], q[3])[0]
-    return out[1], out[2], glide_ok
+    return out[1], out[2]
