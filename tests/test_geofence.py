@@ -176,3 +176,78 @@ def test_track_summary_orders_the_breaches(reference_vehicle):
     with pytest.raises(ZgtoolError, match="row 3"):
         pos[3, 0] = np.nan
         fence.evaluate_track(t, pos, vel)
+
+
+def _integrate_in_wind(vehicle, state, wind_ne, rho):
+    """The unpowered point mass of the critical test in a constant horizontal wind: the horizontal
+    drag on the airspeed v - W (its own quadratic law), the vertical as before; scipy, reference only."""
+    air = vehicle.airframe
+    kv = rho * air.drag_coefficient * air.planform_area_m2 / (2 * air.mass_kg)
+    ch = rho * air.lateral_drag_area_m2 / (2 * air.mass_kg)
+
+    def rhs(_, x):
+        un, ue = x[3] - wind_ne[0], x[4] - wind_ne[1]
+        u = math.hypot(un, ue)
+        return [x[3], x[4], x[5], -ch * u * un, -ch * u * ue, -G0 - kv * x[5] * abs(x[5])]
+
+    ground = lambda _, x: x[2]  # noqa: E731
+    ground.terminal, ground.direction = True, -1
+    sol = solve_ivp(rhs, (0, 200), state, events=ground, rtol=1e-11, atol=1e-11, dense_output=True,
+                    method="DOP853")
+    t_end = sol.t_events[0][0]
+    xs = sol.sol(np.linspace(0, t_end, 20001))
+    return np.hypot(xs[0], xs[1]).max(), math.hypot(xs[0, -1], xs[1, -1]), t_end
+
+
+@pytest.mark.parametrize("state, wind", [
+    ((5.0, 0.0, 110.0, 1.2, 0.5, 0.0), (2.0, 0.0)),      # at the apex, drifting slower than the wind
+    ((-3.0, 2.0, 40.0, 0.5, -1.0, 30.0), (1.5, 1.0)),    # climbing across the wind
+    ((2.0, 2.0, 80.0, 3.0, 3.0, -20.0), (-1.0, 0.5)),    # descending, flying against the wind
+])
+def test_the_wind_aware_path_bounds_the_integrated_fall(reference_vehicle, state, wind):
+    rho = 1.2
+    fence = Geofence(reference_vehicle, density_range_kg_m3=(rho, rho))
+    _, r_max, t = fence.predict(*state, wind_ne_mps=wind)
+    ref_max, ref_land, ref_t = _integrate_in_wind(reference_vehicle, list(state), wind, rho)
+    # DOP853 at rtol 1e-11 sampled at 2e4 points: fall time and landing to 1e-8.
+    assert t == pytest.approx(ref_t, rel=1e-8)
+    # The bound (module doc: the triangle of the path's chord and end tangents) is never inside
+    # the path, and its third corner lies off the path by at most the tangent's gap,
+    # u0 a* - s(a*) <= c u0^2 a*^2 / 2 with a* <= T/2.
+    u0 = math.hypot(state[3] - wind[0], state[4] - wind[1])
+    gap = fence.c_horizontal * u0 * u0 * t * t / 8.0
+    assert ref_max * (1 - 1e-8) <= r_max <= ref_max + gap + 1e-8
+    if state[0] * wind[0] + state[1] * wind[1] > 0 and ref_land == pytest.approx(ref_max, rel=1e-9):
+        # drifting away downwind, the landing point is the farthest: the bound is exact
+        assert r_max == pytest.approx(ref_land, rel=1e-8)
+
+
+def test_wind_moves_the_landing_point_by_the_air_mass(reference_vehicle):
+    # Hovering with the air mass (v = W): no airspeed, so the fall lands W T downwind, exactly.
+    fence = Geofence(reference_vehicle)
+    w = (1.5, -0.8)
+    _, r_max, t = fence.predict(0.0, 0.0, 100.0, w[0], w[1], 0.0, wind_ne_mps=w)
+    assert r_max == pytest.approx(math.hypot(*w) * t, rel=1e-12)
+    # Held still in that wind (v = 0), the air's drag on the small lateral area barely moves it
+    # over the fall: W T - ln(1 + x)/c = (x - ln(1 + x))/c with x = c W T = 0.06, 3 % of W T.
+    _, r_still, _ = fence.predict(0.0, 0.0, 100.0, 0.0, 0.0, 0.0, wind_ne_mps=w)
+    x = fence.c_horizontal * math.hypot(*w) * t
+    assert r_still == pytest.approx((x - math.log1p(x)) / fence.c_horizontal, rel=1e-9)
+    assert r_still < 0.05 * r_max
+    # And calm air is the old straight-line prediction, bit for bit.
+    assert fence.predict(1.0, 2.0, 50.0, 3.0, -1.0, 4.0, wind_ne_mps=(0.0, 0.0)) == fence.predict(
+        1.0, 2.0, 50.0, 3.0, -1.0, 4.0)
+
+
+def test_the_faulted_monte_carlo_cut_in_the_wind_falls_inside_the_fence(reference_vehicle):
+    # Run 198 of the faulted Monte Carlo (seed 1): a slow servo 1 s into the boost, 1.93 m/s of
+    # wind. With a calm fall in the critical test it was cut late and drifted to 26.1 m of the
+    # 25 m fence; with the wind estimate in the fall it is cut a tick earlier, inside (24.5 m).
+    from zgtool.sim.montecarlo import load_dispersions, run_chunk
+    from zgtool.sim.simulator import SimConfig
+    from zgtool.tuning.defaults import resolve_gains
+
+    (row,) = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
+                       [198], True)
+    assert row["exit_status"] == "terminated" and row["inside_geofence"], row
+    assert row["max_radius_m"] < reference_vehicle.geofence.radius_m
