@@ -124,9 +124,10 @@ def main() -> None:
                 runs[name].append(run_measured(argv))
                 wall, peak, cpu = runs[name][-1]
                 print(f"run {r + 1}: {name:20s} {wall:7.2f} s wall {cpu:7.2f} s CPU {peak:8.0f} MB", flush=True)
+        sizes_mb = csv.stat().st_size / 1e6, ulg.stat().st_size / 1e6   # before the folder is removed
     med = {k: tuple(statistics.median(x[i] for x in runs[k]) for i in range(3)) for k in cases}
-    print(f"\nmedians of {args.runs} runs ({csv.stat().st_size / 1e6:.0f} MB CSV, "
-          f"{ulg.stat().st_size / 1e6:.0f} MB ULog; {os.cpu_count()} cores):")
+    print(f"\nmedians of {args.runs} runs ({sizes_mb[0]:.0f} MB CSV, "
+          f"{sizes_mb[1]:.0f} MB ULog; {os.cpu_count()} cores):")
     for name, (wall, peak, cpu) in med.items():
         print(f"  {name:20s} {wall:7.2f} s wall {cpu:7.2f} s CPU {peak:8.0f} MB peak")
     checks = [("CSV wall, zgtool / pandas", med["zgtool report CSV"][0] / med["pandas.read_csv"][0], 2.0),

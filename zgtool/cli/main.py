@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import importlib
+import os
 import signal
 import sys
 import warnings
@@ -119,6 +120,14 @@ def run() -> None:
     line where a library warns on its way to a refused result. Ctrl-C exits 130, SIGTERM 143,
     both after the temporary outputs are removed."""
     signal.signal(signal.SIGTERM, _on_sigterm)
+    # numpy's transparent-huge-page advice off for this process, unless the user set it
+    # (NUMPY_MADVISE_HUGEPAGE, read when numpy is imported, which no command has done yet; numpy
+    # reference, "Global state"). Where the kernel's THP defrag is "madvise", a common default, an
+    # array allocated after the CSV parser frees its buffers stalls in direct compaction:
+    # measured, joining a 14 MB column 0.21 s instead of 0.016 s, `zgtool report` on a 1 h, 1 kHz
+    # CSV 12.6-13.1 s instead of 9.0-9.3 s. zgtool reads its big arrays once or twice, where huge
+    # pages buy little.
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     # The cycle collector's youngest generation holds 10 000 objects instead of 700: a command's
     # imports (numba, scipy, matplotlib) make ~250 000 objects that live to the end, and with the
     # default thresholds every full collection scans them all again. Measured on a warm `zgtool
