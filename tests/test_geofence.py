@@ -173,6 +173,9 @@ def test_track_summary_orders_the_breaches(reference_vehicle):
     assert track.first_geofence_breach_s == pytest.approx(25.0 / 2.0, abs=0.004)
     d = track.to_dict()
     assert d["max_radius_m"] == pytest.approx(2.0 * t[-1]) and d["max_altitude_m"] == 50.0
+    # the Monte Carlo's short form gives the same three answers, leaving and staying inside
+    assert fence.track_extent(pos) == (track.inside, d["max_radius_m"], d["max_altitude_m"])
+    assert fence.track_extent(pos[: int(12.0 / 0.004)]) == (True, pytest.approx(2.0 * 12.0, abs=0.01), 50.0)
     with pytest.raises(ZgtoolError, match="row 3"):
         pos[3, 0] = np.nan
         fence.evaluate_track(t, pos, vel)

@@ -173,7 +173,9 @@ def test_monte_carlo_row_durations_are_the_reports(vehicle, gains):
     assert row["longest_window_s"] == full.score.longest_window_s
     assert row["longest_window_true_s"] == full.score_true.longest_window_s
     assert row["longest_window_true_1e-2g_s"] == full.score_true.curve_longest_s[i]
-    assert row["inside_geofence"] == full.geofence(job.truth)["inside"]
+    geo = full.geofence(job.truth)
+    assert (row["inside_geofence"], row["max_radius_m"], row["max_altitude_m"]) == \
+        (geo["inside"], geo["max_radius_m"], geo["max_altitude_m"])
     assert row["longest_window_true_s"] > 1.0     # a real window, not two zeros agreeing
 
 

@@ -7,6 +7,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from zgtool.constants import G0
 from zgtool.control.gains import GainSet
 from zgtool.control.mixer import mix
@@ -195,7 +197,8 @@ def thrust_readback_sigma_n(model: VehicleModel) -> float:
     independent rotors at the curve's steepest slope (a bound: the filter trusts it no more)."""
     if model.fixed_pitch:
         return 2.0 * SERVO_READBACK_SIGMA_US * 2.0 * model.plant.kt_n_per_radps2 * model.max_rotor_speed_radps
-    slope = max(abs(b - a) for a, b in zip(model.plant.thrust_table, model.plant.thrust_table[1:]))
+    thrust = model.plant.packed[1]    # the table as the kernels hold it (made once per model)
+    slope = float(np.max(np.abs(np.diff(thrust))))
     return 2.0 * SERVO_READBACK_SIGMA_US * slope / model.plant.table_step_us
 
 

@@ -152,6 +152,12 @@ def predict_path(pos_n: float, pos_e: float, altitude_m: float, vel_n: float, ve
 
 
 @njit(cache=True, error_model="numpy")
+def _inside(fence: tuple, radius_m: float, altitude_m: float) -> bool:
+    """Inside the geofence: within the cylinder, under the ceiling, above a floor over 0."""
+    return radius_m <= fence[0] and altitude_m <= fence[1] and (fence[2] <= 0.0 or altitude_m >= fence[2])
+
+
+@njit(cache=True, error_model="numpy")
 def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float,
              wn: float = 0.0, we: float = 0.0):
     """(inside, inside_critical, inside_nominal, radius, altitude, apex, max radius, fall time) of
@@ -161,7 +167,7 @@ def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float
     radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
     alt = -pd
     rad = math.hypot(pn, pe)
-    inside = rad <= radius and alt <= ceiling and (floor <= 0.0 or alt >= floor)
+    inside = _inside(fence, rad, alt)
     apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
     critical = inside and apex <= ceiling - margin and r_max <= radius - margin
     nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
@@ -270,8 +276,27 @@ class Geofence:
             raise ZgtoolError(f"geofence: non-finite wind {wind_ne_mps}")
         first = _first_breaches_k(self.constants, pos, vel, wn, we)
         when = [None if i < 0 else float(t[i]) for i in first]
-        return GeofenceTrack(when[0] is None, float(np.hypot(pos[:, 0], pos[:, 1]).max()),
-                             float((-pos[:, 2]).max()), when[0], when[1], when[2])
+        return GeofenceTrack(when[0] is None, *_extent(pos), when[0], when[1], when[2])
+
+    def track_extent(self, pos_ned) -> tuple[bool, float, float]:
+        """(inside the geofence throughout, max radius m, max altitude m) of a track of NED
+        positions: evaluate_track's first answers without its critical and nominal predictions
+        (all a Monte Carlo row keeps, at a fifth of the cost)."""
+        pos = np.asarray(pos_ned, dtype=float)
+        return _first_exit_k(self.constants, pos) < 0, *_extent(pos)
+
+
+def _extent(pos: np.ndarray) -> tuple[float, float]:
+    return float(np.hypot(pos[:, 0], pos[:, 1]).max()), float((-pos[:, 2]).max())
+
+
+@njit(cache=True, error_model="numpy")
+def _first_exit_k(fence, pos):
+    """Index of the first position outside the geofence (-1: none)."""
+    for i in range(pos.shape[0]):
+        if not _inside(fence, math.hypot(pos[i, 0], pos[i, 1]), -pos[i, 2]):
+            return i
+    return -1
 
 
 @njit(cache=True, error_model="numpy")

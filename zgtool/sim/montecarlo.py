@@ -133,7 +133,7 @@ def _one_run(job: RunJob, log_buffer) -> dict:
     durations the row keeps, zgtool.report.quick), its geofence track and its faults."""
     from zgtool.report.assess import scored_accelerometer
     from zgtool.report.quick import curve_threshold_near, longest_windows_s
-    from zgtool.sim.run import geofence_verdict
+    from zgtool.sim.run import geofence_extent
     from zgtool.sim.simulator import TRUE_ACC, simulate_mission
 
     vehicle, cfg = job.truth, job.config
@@ -142,7 +142,7 @@ def _one_run(job: RunJob, log_buffer) -> dict:
     log, threshold_g = outcome.log, job.build.mission.microgravity_threshold_g
     (measured_s,) = longest_windows_s(log, scored_accelerometer(log, job.build)[0], (threshold_g,))
     true_s, true_1e2_s = longest_windows_s(log, TRUE_ACC, (threshold_g, curve_threshold_near(threshold_g, 1e-2)))
-    geo = geofence_verdict(outcome, vehicle)
+    geo = geofence_extent(outcome, vehicle)
     faults = outcome.faults
     return {
         "run": job.index, "seed": job.seed, "mass_kg": vehicle.airframe.mass_kg,

@@ -159,6 +159,15 @@ def geofence_verdict(outcome: SimOutcome, vehicle) -> dict:
             "events": [{"t_s": t, "event": e} for t, e in outcome.geofence_events]}
 
 
+def geofence_extent(outcome: SimOutcome, vehicle) -> dict:
+    """``inside``, ``max_radius_m`` and ``max_altitude_m`` of geofence_verdict, without its
+    critical and nominal predictions (a Monte Carlo row keeps only these)."""
+    from zgtool.safety.geofence import Geofence
+
+    inside, radius_m, altitude_m = Geofence(vehicle).track_extent(outcome.log.stack(POS))
+    return {"inside": inside, "max_radius_m": radius_m, "max_altitude_m": altitude_m}
+
+
 def score_simulated(log, vehicle, true: bool = False) -> MicrogravityScore:
     """Score a simulated flight exactly as `zgtool report` scores the same log."""
     from zgtool.report.assess import assess_log
