@@ -189,6 +189,11 @@ def claim_level(level_g: float | None, floor_g: float) -> str:
 
 # --------------------------------------------------------------------------- the score
 
+def level_g(filtered_mps2: np.ndarray) -> np.ndarray:
+    """The level (g) of conditioned (N, 3) specific force: its magnitude over g0 (module doc)."""
+    return np.sqrt(np.einsum("ij,ij->i", filtered_mps2, filtered_mps2)) / G0
+
+
 def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
                  lowpass_hz: float = DEFAULT_LOWPASS_HZ, required_s: float = DEFAULT_REQUIRED_S,
                  noise_floor_g: float | None = None, mode=None, *,
@@ -217,7 +222,7 @@ def score_flight(t_s, acc_xyz_mps2, threshold_g: float = DEFAULT_THRESHOLD_G,
     t0, acc0 = np.asarray(t_s, dtype=float), np.asarray(acc_xyz_mps2, dtype=float)
     cond = condition(t0, acc0, lowpass_hz, max_gap_s)
     t, raw, filt, segs = cond.t_s, cond.raw_mps2, cond.filtered_mps2, cond.segments
-    level = np.sqrt(np.einsum("ij,ij->i", filt, filt)) / G0
+    level = level_g(filt)
     longest, lw, starts, ends = longest_window(t, level, threshold_g, segs)
     k_req = segment_end_indices(t, required_s, segs)
     best, bw = best_level_over_segments(t, level, required_s, segs, k_req)

@@ -13,9 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from zgtool.constants import G0
 from zgtool.io.flightlog import FlightLog
-from zgtool.report.microgravity import DEFAULT_LOWPASS_HZ, DEFAULT_MAX_GAP_S, condition, curve_thresholds
+from zgtool.report.microgravity import DEFAULT_LOWPASS_HZ, DEFAULT_MAX_GAP_S, condition, curve_thresholds, level_g
 from zgtool.report.windows import longest_window
 
 
@@ -24,8 +23,7 @@ def longest_windows_s(log: FlightLog, channels: Sequence[str], thresholds_g: Seq
     """Longest window (s) under each threshold (g) of the level of ``channels`` (three, m/s^2),
     conditioned as ``score_flight`` conditions it."""
     cond = condition(log.t_s, log.stack(tuple(channels)), lowpass_hz, max_gap_s)
-    f = cond.filtered_mps2
-    level = np.sqrt(np.einsum("ij,ij->i", f, f)) / G0
+    level = level_g(cond.filtered_mps2)
     return tuple(longest_window(cond.t_s, level, float(th), cond.segments)[0] for th in thresholds_g)
 
 

@@ -125,7 +125,14 @@ class MissionResult:
         """The layered geofence's verdict over the logged track (zgtool.safety.geofence), with the
         critical volume as the flight computer tests it (same margin and drag uncertainty), so
         ``first_critical_breach_s`` is when the flight computer saw the breach."""
-        return geofence_verdict(self.outcome, vehicle)
+        from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, DRAG_UNCERTAINTY
+        from zgtool.safety.geofence import Geofence
+
+        log = self.outcome.log
+        fence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
+        track = fence.evaluate_track(log.t_s, log.stack(POS), log.stack(VEL))
+        return {**track.to_dict(), "radius_m": vehicle.geofence.radius_m, "ceiling_m": vehicle.geofence.ceiling_m,
+                "events": [{"t_s": t, "event": e} for t, e in self.outcome.geofence_events]}
 
     def to_dict(self, vehicle) -> dict:
         return {
@@ -146,21 +153,8 @@ class MissionResult:
         }
 
 
-def geofence_verdict(outcome: SimOutcome, vehicle) -> dict:
-    """MissionResult.geofence of a flown mission (the Monte Carlo's rows take it without the
-    rest of a MissionResult)."""
-    from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, DRAG_UNCERTAINTY
-    from zgtool.safety.geofence import Geofence
-
-    log = outcome.log
-    fence = Geofence(vehicle, margin_m=CRITICAL_MARGIN_M, drag_uncertainty=DRAG_UNCERTAINTY)
-    track = fence.evaluate_track(log.t_s, log.stack(POS), log.stack(VEL))
-    return {**track.to_dict(), "radius_m": vehicle.geofence.radius_m, "ceiling_m": vehicle.geofence.ceiling_m,
-            "events": [{"t_s": t, "event": e} for t, e in outcome.geofence_events]}
-
-
 def geofence_extent(outcome: SimOutcome, vehicle) -> dict:
-    """``inside``, ``max_radius_m`` and ``max_altitude_m`` of geofence_verdict, without its
+    """``inside``, ``max_radius_m`` and ``max_altitude_m`` of MissionResult.geofence, without its
     critical and nominal predictions (a Monte Carlo row keeps only these)."""
     from zgtool.safety.geofence import Geofence
 
