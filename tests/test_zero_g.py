@@ -207,19 +207,93 @@ def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
     from zgtool.flight.flight_computer import drift_room_m, time_to_window_end_s, window_edge_mps
 
     fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
-    fc.wind.samples, fc.wind.wind_ne = 1000, (0.25, 0.0)
-    assert fc._drift_velocity((0.0, 0.0, -30.0), 30.0, 35.0, 1.2) == (0.0, 0.0)    # inside the calm-air deadband
+    fc.wind.samples, fc.wind.wind_ne = 1000, (0.4, 0.0)
+    assert fc._drift_velocity((0.0, 0.0, -30.0), 30.0, 35.0, 1.2) == (0.0, 0.0)    # below sqrt(2) sigma: no drift
     fc.wind.wind_ne = (3.0, 4.0)
     climb, rho, pos = 35.0, 1.2, (0.3, 0.4, -30.0)       # 0.5 m downwind already
     vn, ve = fc._drift_velocity(pos, 30.0, climb, rho)
-    # drifting at the cap until the required window ends, from where it is, with the whole wind's
-    # lateral drag pushing, it reaches the cone's edge (less the margin) at the window's end altitude
+    # drifting at the cap until the required window ends (its margin included), from where it is,
+    # it reaches the cone's edge (less the margin) at the window's end altitude
     plan = fc.mission.plan
     t = time_to_window_end_s(30.0, climb, plan.apex_m, window_edge_mps(reference_vehicle),
                              plan.max_total_thrust_n / plan.mass_kg - 9.80665)
-    push = 0.5 * (0.5 * rho * reference_vehicle.airframe.lateral_drag_area_m2 * 25.0 / fc.mass) * t * t
-    assert 0.5 + math.hypot(vn, ve) * t + push == pytest.approx(drift_room_m(reference_vehicle, fc.geofence), rel=1e-9)
+    assert 0.5 + math.hypot(vn, ve) * t == pytest.approx(drift_room_m(reference_vehicle, fc.geofence), rel=1e-9)
     assert ve / vn == pytest.approx(4.0 / 3.0)          # along the wind
+
+
+def test_drift_fraction_minimises_the_apex_airspeed():
+    # the apex's airspeed r = (1 - a) W + g_apex - a g_hover with independent gusts of sigma per
+    # axis: sampled, its mean square over a grid of a is least where drift_fraction puts a for
+    # an estimate whose square is |W|^2 + 2 sigma^2 (its expectation), and a drift below
+    # sqrt(2) sigma is no drift
+    from zgtool.flight.estimator import drift_fraction
+
+    sigma, rng = 0.3, np.random.default_rng(5)
+    g_apex, g_hover = (rng.normal(0.0, sigma, (200_000, 2)) for _ in range(2))
+    alphas = np.linspace(0.0, 1.0, 101)
+    for w in (0.6, 1.0, 2.0):
+        wind = np.array([w, 0.0])
+        msq = [np.mean(np.sum(((1 - a) * wind + g_apex - a * g_hover) ** 2, axis=1)) for a in alphas]
+        best = alphas[int(np.argmin(msq))]
+        assert drift_fraction(math.sqrt(w * w + 2 * sigma * sigma), sigma) == pytest.approx(best, abs=0.02)
+    assert drift_fraction(0.42, 0.3) == 0.0 and drift_fraction(2.0, 0.3) == pytest.approx(0.955)
+
+
+def test_coast_tilt_puts_body_z_on_the_airspeed():
+    # body axes from the setpoints (ZYX Euler): far from the apex the lateral airspeed left is
+    # u_h c^2 / (u_d^2 + c^2); at the apex the body is level; the tilt is capped
+    from zgtool.flight.controller import COAST_TILT_MAX_RAD, COAST_TILT_SOFTENING_MPS, coast_tilt
+
+    def body_airspeed(u, yaw):
+        roll, pitch = coast_tilt(*u, yaw)
+        cr, sr, cp, sp, cy, sy = (f(a) for a in (roll, pitch, yaw) for f in (math.cos, math.sin))
+        r = np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+                      [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+                      [-sp, sr * cp, cr * cp]])
+        return r.T @ np.asarray(u), math.acos(r[2, 2])
+
+    c = COAST_TILT_SOFTENING_MPS
+    for u, yaw in (((0.6, -0.8, -30.0), 0.3), ((1.0, 0.5, 25.0), -2.0), ((-1.5, 0.0, -12.0), 1.0)):
+        ub, tilt = body_airspeed(u, yaw)
+        uh, ud = math.hypot(u[0], u[1]), u[2]
+        assert math.hypot(ub[0], ub[1]) == pytest.approx(uh * c * c / (ud * ud + c * c), rel=0.02)
+    ub, tilt = body_airspeed((1.2, 0.0, 0.0), 0.7)
+    assert tilt == pytest.approx(0.0, abs=1e-12) and math.hypot(ub[0], ub[1]) == pytest.approx(1.2)
+    assert body_airspeed((30.0, 0.0, -3.0), 0.0)[1] == pytest.approx(COAST_TILT_MAX_RAD)
+
+
+def test_the_drift_lead_takes_out_the_angle_loops_overshoot(reference_vehicle, monkeypatch):
+    # 2 m/s of steady wind, no gusts: the coast drifts at the boost's last drift target within
+    # 0.06 m/s (the coast's tilt leaves it no lateral force), where without the lead of the
+    # thrust's lateral acceleration the angle loop's lag carried it over 0.2 m/s past
+    from zgtool.flight import controller
+    from zgtool.flight.mission import MissionMode
+    from zgtool.sim.simulator import prepare, simulate_mission_python
+
+    def drift_error():
+        cfg = SimConfig(wind_ned_mps=(2.0, 0.0, 0.0), max_time_s=20.0)
+        prep = prepare(reference_vehicle, resolve_gains(reference_vehicle), cfg, np.random.default_rng(0))
+        fc, targets = prep.fc, []
+        plan = fc._drift_velocity
+        fc._drift_velocity = lambda *a: targets.append(plan(*a)) or targets[-1]
+        out = simulate_mission_python(prep, cfg)
+        entered = next(t for t, mode, *_ in out.events if mode == MissionMode.MICROGRAVITY)
+        coast = (out.log.t_s > entered + 0.5) & (out.log.t_s < entered + 4.0)
+        return float(np.mean(out.log["vel_n_mps"][coast])) - targets[-1][0]
+
+    assert abs(drift_error()) < 0.06
+    monkeypatch.setattr(controller, "DRIFT_LEAD_S", 0.0)
+    assert drift_error() > 0.2
+
+
+def test_drift_acceleration_cancels_the_lateral_drag_push():
+    # on target, the command is what cancels the push of the air the vehicle lags behind
+    from zgtool.flight.controller import drift_acceleration
+
+    c = 0.008
+    an, ae = drift_acceleration((1.0, 0.0), (1.0, 0.0), (1.5, 0.5), c, (0.0, 0.0))
+    u = np.array([0.5, 0.5])
+    assert (an, ae) == pytest.approx(tuple(-c * np.linalg.norm(u) * u))
 
 
 def test_a_drift_that_would_leave_the_cone_brakes_once_the_window_is_over(reference_vehicle):
@@ -236,7 +310,8 @@ def test_a_drift_that_would_leave_the_cone_brakes_once_the_window_is_over(refere
     # free fall from 90 m at 25 m/s down to the park altitude takes 1.81 s
     t = (math.sqrt(25.0 ** 2 + 2 * 9.80665 * 60.0) - 25.0) / 9.80665
     assert leaves(room - 0.9 * t, 1.0, -25.0) and not leaves(room - 1.1 * t, 1.0, -25.0)
-    assert not leaves(room + 1.0, 1.0, -15.0)        # still inside the required window (19.6 m/s)
+    # still inside the required window and its margin (g0 (2 + 0.4) s = 23.5 m/s)
+    assert not leaves(room + 1.0, 1.0, -23.0)
 
 
 @pytest.mark.slow
@@ -259,8 +334,7 @@ def test_simulate_budget_cli_writes_the_table_as_json(tmp_path):
 def test_the_observer_holds_the_window_in_gusts(reference_vehicle):
     # 0.3 m/s gusts (the Monte Carlo's calm day), no mean wind. Gusts are random, so the claim is
     # over seeds: with the disturbance observer the true level holds 1e-3 g for the required 4 s
-    # on all six (measured: 5.8-7.0 s; seed 1's hover reads a 0.76 m/s gust, which the drift's
-    # 0.5 m/s deadband leaves at a 0.26 m/s drift), the PI alone (the estimator learning in the
+    # on all six (measured: 5.8-7.0 s), the PI alone (the estimator learning in the
     # coast) on at most two (measured: one, 1.8-4.4 s), and the observer lengthens the median
     # window by over 2 s (measured: 6.6 s against 3.1 s).
     from zgtool.sim.run import fly

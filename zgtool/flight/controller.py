@@ -22,6 +22,19 @@ POS_KD_PER_S = 1.6           # lateral velocity -> acceleration (1/s)
 #: at the window's end; at 2/s it ends 0.3 m/s over (the lateral drag in the boost), at 1.5/s
 #: 0.15 m/s over but reached later.
 DRIFT_KD_PER_S = 2.0
+#: Lead (s) of the drift's velocity by the thrust's lateral acceleration, the lag of the angle
+#: loop and the thrust behind a lateral command (its rise time 0.32 s): flown in 1 and 2 m/s of
+#: steady wind the coast drifts 0.29 and 0.27 m/s past the target without it, 0.05 and 0.01 m/s
+#: past at 0.2 s, 0.00 and 0.03 m/s short at 0.25 s, 0.01 and 0.09 m/s short at 0.3 s.
+DRIFT_LEAD_S = 0.25
+#: The 0-g coast turns the body's z axis onto the air-relative velocity (coast_tilt): at most this
+#: far from the vertical,
+COAST_TILT_MAX_RAD = math.radians(20.0)
+#: and with its swing through the apex spread over vertical speeds of about +-this (m/s). The
+#: swing's torques cost the vertical loop: over Monte Carlo seeds 1-3 (200 runs each) 2 m/s held
+#: 4 s under 1e-3 g in 91.5, 84.5, 86 % of the runs, 3 m/s in 91, 89.5, 90.5 %, 4.5 m/s in 92,
+#: 87.5, 90.5 % (a wider swing leaves more of the lateral drag about the apex).
+COAST_TILT_SOFTENING_MPS = 3.0
 ALT_KP_PER_S2 = 1.2
 ALT_KD_PER_S = 2.2
 ALT_KI_PER_S3 = 0.15
@@ -61,6 +74,27 @@ def tilt_for_acceleration(acc_n: float, acc_e: float, yaw: float, vertical_speci
     return roll, pitch
 
 
+def coast_tilt(air_n: float, air_e: float, air_d: float, yaw: float) -> tuple[float, float]:
+    """Roll and pitch setpoints (rad) of the 0-g coast that turn the body z axis onto the
+    air-relative velocity (NED, m/s). The airframe's drag acts on its body axes; along body z the
+    0-g loop cancels it with thrust, but the lateral axes have no actuator: level in a 0.8 m/s
+    crosswind their drag is 5e-4 g. With body z along the airspeed the lateral axes see none.
+    At the apex the airspeed is horizontal, which no tilt reaches: the horizontal part of body z
+    over its vertical part is u_h u_d / (u_d^2 + c^2) (c = COAST_TILT_SOFTENING_MPS), u_h / u_d
+    once |u_d| >> c, and through the apex a smooth swing from one side to the other; the lateral
+    airspeed left is u_h c^2 / (u_d^2 + c^2), for the ~2 c / g0 s the vertical speed takes to
+    pass through +-c."""
+    s = air_d / (air_d * air_d + COAST_TILT_SOFTENING_MPS * COAST_TILT_SOFTENING_MPS)
+    zx = (math.cos(yaw) * air_n + math.sin(yaw) * air_e) * s     # heading frame
+    zy = (-math.sin(yaw) * air_n + math.cos(yaw) * air_e) * s
+    size = math.hypot(zx, zy)
+    cap = math.tan(COAST_TILT_MAX_RAD)
+    if size > cap:
+        zx, zy = zx * cap / size, zy * cap / size
+    # body z in the heading frame is (cos(roll) sin(pitch), -sin(roll), cos(roll) cos(pitch))
+    return -math.atan(zy / math.sqrt(1.0 + zx * zx)), math.atan(zx)
+
+
 def lateral_acceleration(pos_sp_ne, pos_ne, vel_ne) -> tuple[float, float]:
     an = POS_KP_PER_S2 * (pos_sp_ne[0] - pos_ne[0]) - POS_KD_PER_S * vel_ne[0]
     ae = POS_KP_PER_S2 * (pos_sp_ne[1] - pos_ne[1]) - POS_KD_PER_S * vel_ne[1]
@@ -70,15 +104,29 @@ def lateral_acceleration(pos_sp_ne, pos_ne, vel_ne) -> tuple[float, float]:
     return an, ae
 
 
-def drift_acceleration(vel_ne, target_ne) -> tuple[float, float]:
+def drift_acceleration(vel_ne, target_ne, wind_ne, drag_per_m: float, accel_ne) -> tuple[float, float]:
     """Lateral acceleration (m/s^2, N, E) that takes the ground velocity to ``target_ne`` (the
-    boost's drift with the air mass), limited as the position hold's."""
-    an = DRIFT_KD_PER_S * (target_ne[0] - vel_ne[0])
-    ae = DRIFT_KD_PER_S * (target_ne[1] - vel_ne[1])
+    boost's drift with the air mass), limited as the position hold's. The velocity is led by
+    DRIFT_LEAD_S of the present thrust's lateral acceleration ``accel_ne``: at the boost's 3 g a
+    tilt the angle loop has not yet taken back is 0.5 m/s^2 a degree, and without the lead the
+    drift ran on 0.35 s past its target (Monte Carlo seed 1, run 161: 1.68 against 1.23 m/s).
+    Less the push the lateral drag gives, c |u| u with u = wind - velocity and
+    c = rho (S C_d)_lat / (2 m) (1/m): the thrust then adds only what the air does not."""
+    un, ue = wind_ne[0] - vel_ne[0], wind_ne[1] - vel_ne[1]
+    speed = math.hypot(un, ue)
+    an = DRIFT_KD_PER_S * (target_ne[0] - vel_ne[0] - DRIFT_LEAD_S * accel_ne[0]) - drag_per_m * speed * un
+    ae = DRIFT_KD_PER_S * (target_ne[1] - vel_ne[1] - DRIFT_LEAD_S * accel_ne[1]) - drag_per_m * speed * ue
     norm = math.hypot(an, ae)
     if norm > 3.0:
         an, ae = an * 3.0 / norm, ae * 3.0 / norm
     return an, ae
+
+
+def thrust_lateral_acceleration(q, up_specific_mps2: float) -> tuple[float, float]:
+    """Horizontal acceleration (m/s^2, N, E) of the thrust at attitude q (w, x, y, z) and body-z
+    specific force up_specific_mps2 (thrust along -z body: minus body z's NED row times it)."""
+    qw, qx, qy, qz = q
+    return -2.0 * (qx * qz + qw * qy) * up_specific_mps2, -2.0 * (qy * qz - qw * qx) * up_specific_mps2
 
 
 class AltitudeHold:

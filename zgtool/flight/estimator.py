@@ -41,6 +41,26 @@ INITIAL_SIGMA = (0.15, 0.05, 2e-3)
 WALK_PER_RTS = (0.01, 0.005, 1e-4)
 
 
+#: Turbulence the drift is designed for (m/s, 1 sigma per horizontal axis): a calm test day's,
+#: MIL-F-8785C's low-altitude sigma = 0.1 W20 with W20 = 3 m/s at 6 m (the Monte Carlo's gusts).
+#: The hover reads the air at its end, gust included, and the apex ~5 s later meets another gust
+#: (correlated over ~2 s): drift_fraction weighs the estimate by what it can know.
+TURBULENCE_SIGMA_MPS = 0.3
+
+
+def drift_fraction(estimate_mps: float, turbulence_sigma_mps: float) -> float:
+    """Fraction of the hover's wind estimate to drift with. What matters is the airspeed at the
+    apex, r = (1 - a) W + g_apex - a g_hover for a drift a (W + g_hover), the gusts independent
+    with variance s^2 per axis: E|r|^2 = (1 - a)^2 |W|^2 + 2 s^2 (1 + a^2), least at
+    a = |W|^2 / (|W|^2 + 2 s^2). |W|^2 is unknown, but E|W_est|^2 = |W|^2 + 2 s^2, so
+    a = 1 - 2 s^2 / |W_est|^2, kept >= 0: the positive-part James-Stein shrinkage (Efron & Morris,
+    JASA 68, 1973). No drift below sqrt(2) s (0.42 m/s), 82 % of a 1 m/s estimate, 95 % at 2."""
+    spread = 2.0 * turbulence_sigma_mps * turbulence_sigma_mps
+    if estimate_mps * estimate_mps <= spread:
+        return 0.0
+    return 1.0 - spread / (estimate_mps * estimate_mps)
+
+
 class ZeroGModelEstimator:
     """States [d_drag, d_thrust, bias_mps2]; ``update`` once per control step in the boost and coast.
 

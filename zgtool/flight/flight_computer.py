@@ -18,10 +18,11 @@ from zgtool.safety.fault_detector import TAU_TOLERANCE, ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
-from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, drift_acceleration,
-                                      lateral_acceleration, tilt_for_acceleration)
+from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, coast_tilt,
+                                      drift_acceleration, lateral_acceleration, thrust_lateral_acceleration,
+                                      tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
-from zgtool.flight.estimator import WindEstimator, ZeroGModelEstimator
+from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS, WindEstimator, ZeroGModelEstimator, drift_fraction
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -48,15 +49,6 @@ MANUAL_BEFORE_SWITCH_S = 1.0
 #: The 0-g model estimator starts this high in the boost: below it the ground's reaction (and
 #: its effect on the rotors) is a force its model does not have.
 ESTIMATOR_CLEAR_M = 2.0
-#: The coast's drift starts above this wind estimate (FlightComputer._drift_velocity). The
-#: estimate's error in calm air is 0.15-0.25 m/s (payload accelerometer, RTK velocity), but what
-#: the hover measures is the air at its end, gusts included: with the Monte Carlo's calm day
-#: (0.3 m/s gusts, correlated over 2 s, gone by the coast's end 8 s later) the six seeds of
-#: tests/test_zero_g.py read 0.06-0.34 m/s and one 0.76 m/s (a 2.5 sigma gust), whose false drift
-#: at a 0.3 m/s deadband cut that seed's level window from 6.9 to 3.3 s. At 0.5 m/s it holds 6.9 s,
-#: and the windy Monte Carlo loses nothing (seeds 1, 2, 3: 76.5, 80.5, 81.5 % of runs >= 4 s
-#: against 76.5, 80, 78 % at 0.3 m/s).
-WIND_DEADBAND_MPS = 0.5
 #: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
 WIND_SETTLE_S = 0.5
 #: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
@@ -71,6 +63,10 @@ HOVER_ALTITUDE_M = 5.0
 #: ~1.3 s boost had the estimate only in its last half second and entered the coast at a third of
 #: the drift it asked for (1.5 to 2 m/s of wind: 36 % of the Monte Carlo's runs held 4 s).
 HOVER_WIND_S = 2.0
+#: The drift's plan and its early braking keep the required window this much longer at each end
+#: (s): the report's 5 Hz zero-phase low-pass spreads the braking's onset 0.28 s back into the
+#: coast, so a braking at the window's very edge cut the scored window to 3.7-3.9 s.
+WINDOW_MARGIN_S = 0.4
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
                     MissionMode.ABORT})
@@ -152,8 +148,9 @@ def zero_g_sensor_sigma(vehicle) -> float:
 
 
 def window_edge_mps(vehicle) -> float:
-    """Speed (m/s) at the ends of the required window centred on the apex: g0 t_req / 2."""
-    return G0 * vehicle.mission.required_duration_s / 2.0
+    """Speed (m/s) at the ends of the required window centred on the apex, WINDOW_MARGIN_S
+    wider on each side: g0 (t_req / 2 + margin)."""
+    return G0 * (vehicle.mission.required_duration_s / 2.0 + WINDOW_MARGIN_S)
 
 
 def cone_room_m(fence, altitude_m: float) -> float:
@@ -273,11 +270,15 @@ class FlightComputer:
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
         self._monitor(t, m, alt, density)
-        if self.mission.mode == MissionMode.ASCENT and not self.boosting and alt > ESTIMATOR_CLEAR_M:
-            # the wind is estimated in the hover only: in the boost the 40 m/s climb turns any
-            # lag of the body-axis force behind the rotation into a false wind (WindEstimator)
-            if m.payload_accel is not None:
-                self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+        hovering = self.mission.mode == MissionMode.ASCENT and not self.boosting and alt > ESTIMATOR_CLEAR_M
+        if (hovering or self.mission.mode == MissionMode.MICROGRAVITY) and m.payload_accel is not None:
+            # the wind is estimated in the hover and the coast, not in the boost: there the 40 m/s
+            # climb turns any lag of the body-axis force behind the rotation into a false wind
+            # (WindEstimator). In the coast the attitude moves slowly and the estimate follows the
+            # gusts the coast's tilt turns against (coast_tilt): a hover's estimate 1.5 s old was
+            # 1 m/s off in a 3-sigma gust of the Monte Carlo's calm day (seed 1, run 14).
+            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+        if hovering:
             self._hover_tick()
         if self._learns_model() and alt > ESTIMATOR_CLEAR_M:
             self.model_estimator.update(zero_g_accel_z(m), self._coast_drag_n(m, density),
@@ -324,9 +325,9 @@ class FlightComputer:
             self.mission.abort(t, "nominal volume breached")
 
     def _fence_wind(self) -> tuple[float, float]:
-        """Wind (N, E) the critical test carries the unpowered fall in: the estimate once it has
-        filtered WIND_SETTLE_S (calm before), without the drift's deadband (the fall takes 5-9 s,
-        so even 0.3 m/s is 2-3 m of the fence)."""
+        """Wind (N, E) the critical test carries the unpowered fall in, and the coast's tilt turns
+        against: the estimate once it has filtered WIND_SETTLE_S (calm before), not shrunk as the
+        drift's is (drift_fraction): the fall takes 5-9 s, so even 0.3 m/s is 2-3 m of the fence."""
         if self.wind.samples * self.dt < WIND_SETTLE_S:
             return 0.0, 0.0
         return self.wind.wind_ne
@@ -340,13 +341,17 @@ class FlightComputer:
             return GROUND_IDLE_FRACTION * weight, (0.0, 0.0)
         if mode == MissionMode.MICROGRAVITY:
             accel_z = zero_g_accel_z(m) - self.model_estimator.bias_mps2
-            return self.zero_g.step(accel_z, self._coast_thrust_n(m, density), self._thrust_now_n(ratio)), (0.0, 0.0)
+            thrust = self.zero_g.step(accel_z, self._coast_thrust_n(m, density), self._thrust_now_n(ratio))
+            # level until the loop engages: tilted while the boost's thrust decays, the coast's
+            # tilt pushed 0.1 m/s off the drift in 2 m/s of wind
+            return thrust, coast_tilt(*self._air_velocity(m), rpy[2]) if self.zero_g.engaged else (0.0, 0.0)
         an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
         boost = mode == MissionMode.ASCENT and self.boosting
         vt = self._drift_velocity(m.pos, alt, climb, density) if boost else (0.0, 0.0)
         if vt != (0.0, 0.0):
             # enter the coast drifting with the air mass, as fast as the nominal cone allows
-            an, ae = drift_acceleration(m.vel[:2], vt)
+            an, ae = drift_acceleration(m.vel[:2], vt, self.wind.wind_ne, 0.5 * density * self.wind.cda / self.mass,
+                                        thrust_lateral_acceleration(m.q, up_f))
         if boost or mode == MissionMode.BRAKING:
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         hover = mode == MissionMode.ASCENT
@@ -399,24 +404,23 @@ class FlightComputer:
                 > cone_room_m(self.geofence, plan.park_altitude_m))
 
     def _drift_velocity(self, pos, alt: float, climb: float, density: float) -> tuple[float, float]:
-        """Ground velocity (N, E) to enter the coast with: the wind estimate, WIND_DEADBAND_MPS
-        less (the estimate's error in calm air: a drift on a false wind costs more than the calm
-        coast's lateral drag), capped so that the drift stays inside the nominal cone until the
-        required window ends (drift_room_m). The drift is counted from where the vehicle is now
-        along the wind, over the time to the window's end (time_to_window_end_s), plus the push
-        of the lateral drag of the air the vehicle does not keep up with, at most the whole
-        wind's: a t^2 / 2 with a = rho (S C_d)_lat W^2 / (2 m)."""
+        """Ground velocity (N, E) to enter the coast with: the wind estimate, shrunk by what the
+        turbulence makes of it (drift_fraction), capped so that the drift stays inside the
+        nominal cone until the required window ends (drift_room_m). The drift is counted from where the vehicle is now
+        along the wind, over the time to the window's end (time_to_window_end_s). The lateral
+        drag adds no push: the boost's drift loop cancels it (drift_acceleration), the coast's
+        tilt turns it onto the axis the 0-g loop cancels (coast_tilt)."""
         wn, we = self.wind.wind_ne
         speed = math.hypot(wn, we)
-        if self.wind.samples * self.dt < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
+        fraction = drift_fraction(speed, TURBULENCE_SIGMA_MPS)
+        if self.wind.samples * self.dt < WIND_SETTLE_S or fraction <= 0.0:
             return 0.0, 0.0
         plan = self.mission.plan
         t_s = time_to_window_end_s(alt, climb, plan.apex_m, window_edge_mps(self.vehicle),
                                    plan.max_total_thrust_n / plan.mass_kg - G0)
         downwind_m = max((pos[0] * wn + pos[1] * we) / speed, 0.0)
-        push_m = 0.25 * density * self.wind.cda * speed * speed / self.mass * t_s * t_s
-        cap = max(drift_room_m(self.vehicle, self.geofence) - downwind_m - push_m, 0.0) / t_s
-        scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
+        cap = max(drift_room_m(self.vehicle, self.geofence) - downwind_m, 0.0) / t_s
+        scale = min(cap, fraction * speed) / speed
         return wn * scale, we * scale
 
     def _coast_thrust_n(self, m: Measurements, density: float) -> float:
@@ -447,11 +451,16 @@ class FlightComputer:
             gain += (4.0 * thrust * ratio - t_coast) / self.mass * h
         return gain
 
+    def _air_velocity(self, m: Measurements) -> tuple[float, float, float]:
+        """Air-relative velocity (NED, m/s): the measured velocity less the wind estimate."""
+        wn, we = self._fence_wind()
+        return m.vel[0] - wn, m.vel[1] - we, m.vel[2]
+
     def _body_z_speed(self, m: Measurements) -> float:
         qw, qx, qy, qz = m.q
+        un, ue, ud = self._air_velocity(m)
         # third row of R^T: body z axis in NED
-        return (2 * (qx * qz + qw * qy)) * m.vel[0] + (2 * (qy * qz - qw * qx)) * m.vel[1] + \
-            (1 - 2 * (qx * qx + qy * qy)) * m.vel[2]
+        return (2 * (qx * qz + qw * qy)) * un + (2 * (qy * qz - qw * qx)) * ue + (1 - 2 * (qx * qx + qy * qy)) * ud
 
     def _allocate(self, collective, torque, ratio, mode) -> Decision:
         positions, level = rotor_positions(self.vehicle, self.model, self.inverter, collective / 4.0, torque, ratio,

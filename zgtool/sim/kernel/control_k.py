@@ -29,6 +29,8 @@ wrap_pi = njit(cache=True, error_model="numpy")(pid.wrap_pi)
 tilt_for_acceleration = njit(cache=True, error_model="numpy")(controller.tilt_for_acceleration)
 lateral_acceleration = njit(cache=True, error_model="numpy")(controller.lateral_acceleration)
 drift_acceleration = njit(cache=True, error_model="numpy")(controller.drift_acceleration)
+coast_tilt = njit(cache=True, error_model="numpy")(controller.coast_tilt)
+thrust_lateral_acceleration = njit(cache=True, error_model="numpy")(controller.thrust_lateral_acceleration)
 
 
 @njit(cache=True, error_model="numpy")

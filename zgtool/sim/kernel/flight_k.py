@@ -11,11 +11,13 @@ from numba import njit
 
 from zgtool.constants import G0
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
-from zgtool.flight import flight_computer
+from zgtool.flight import estimator, flight_computer
+from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS
 from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, ESTIMATOR_CLEAR_M,
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
-                                           MIN_YAW_EFFECTIVENESS_M, WIND_DEADBAND_MPS, WIND_SETTLE_S)
-from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, compensate, drift_acceleration, inverse_position,
+                                           MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
+from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, coast_tilt, compensate, drift_acceleration,
+                                         inverse_position, thrust_lateral_acceleration,
                                          lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
                                          zero_g_reset, zero_g_step)
 from zgtool.sim.kernel.estimate_k import bias_observe, feedforward_n, model_update, wind_update
@@ -35,18 +37,34 @@ _P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOU
 COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
 time_to_window_end_s = njit(cache=True, error_model="numpy")(flight_computer.time_to_window_end_s)
+drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
 
 
 @njit(cache=True, error_model="numpy")
-def _body_z_speed(m):
+def _fence_wind(fp, fs):
+    """FlightComputer._fence_wind: the wind estimate once it has filtered WIND_SETTLE_S."""
+    if fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S:
+        return fs[FS.W_N], fs[FS.W_E]
+    return 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _air_velocity(fp, fs, m):
+    """FlightComputer._air_velocity: measured velocity less the wind estimate (NED)."""
+    wn, we = _fence_wind(fp, fs)
+    return m[M_VEL] - wn, m[M_VEL + 1] - we, m[M_VEL + 2]
+
+
+@njit(cache=True, error_model="numpy")
+def _body_z_speed(fp, fs, m):
     qw, qx, qy, qz = m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]
-    return (2 * (qx * qz + qw * qy)) * m[M_VEL] + (2 * (qy * qz - qw * qx)) * m[M_VEL + 1] + \
-        (1 - 2 * (qx * qx + qy * qy)) * m[M_VEL + 2]
+    un, ue, ud = _air_velocity(fp, fs, m)
+    return (2 * (qx * qz + qw * qy)) * un + (2 * (qy * qz - qw * qx)) * ue + (1 - 2 * (qx * qx + qy * qy)) * ud
 
 
 @njit(cache=True, error_model="numpy")
-def _coast_drag_n(fp, m, density):
-    wb = _body_z_speed(m)
+def _coast_drag_n(fp, fs, m, density):
+    wb = _body_z_speed(fp, fs, m)
     return -0.5 * density * fp[FP.PLANFORM] * fp[FP.CD] * wb * abs(wb)
 
 
@@ -60,7 +78,7 @@ def _static_thrust(fp, fpv, ftt, s):
 @njit(cache=True, error_model="numpy")
 def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
     """FlightComputer._coast_speed_gain: speed the decaying excess thrust still adds (m/s)."""
-    t_coast = feedforward_n(fs, _coast_drag_n(fp, m, density))
+    t_coast = feedforward_n(fs, _coast_drag_n(fp, fs, m, density))
     s0 = (m[M_SERVO] + m[M_SERVO + 1] + m[M_SERVO + 2] + m[M_SERVO + 3]) / 4.0
     s_end = inverse_position(fp, icmd, t_coast / 4.0 / ratio)
     tau = fp[FP.PLAN_TAU]
@@ -77,13 +95,13 @@ def _drift_velocity(fp, fs, m, alt, climb, density):
     """FlightComputer._drift_velocity: the boost's drift target (N, E), m/s."""
     wn, we = fs[FS.W_N], fs[FS.W_E]
     speed = math.hypot(wn, we)
-    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or speed <= WIND_DEADBAND_MPS:
+    fraction = drift_fraction(speed, TURBULENCE_SIGMA_MPS)
+    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or fraction <= 0.0:
         return 0.0, 0.0
     t_s = time_to_window_end_s(alt, climb, fp[FP.APEX], fp[FP.WINDOW_EDGE], fp[FP.MAX_TOTAL_T] / fp[FP.MASS] - G0)
     downwind_m = max((m[M_POS] * wn + m[M_POS + 1] * we) / speed, 0.0)
-    push_m = 0.25 * density * fp[FP.W_CDA] * speed * speed / fp[FP.MASS] * t_s * t_s
-    cap = max(fp[FP.DRIFT_ROOM] - downwind_m - push_m, 0.0) / t_s
-    scale = min(cap, speed - WIND_DEADBAND_MPS) / speed
+    cap = max(fp[FP.DRIFT_ROOM] - downwind_m, 0.0) / t_s
+    scale = min(cap, fraction * speed) / speed
     return wn * scale, we * scale
 
 
@@ -133,12 +151,11 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
     if fp[FP.M_ON] != 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING or mode == HOLD
                                or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
         rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
-                                    m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, m, density))
+                                    m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, fs, m, density))
         if rotor != 0:
             _append(fs, FS.N_FAULTS, faults, rotor, t)
             abort(fs, ev, t, REASON_THRUST, float(rotor))
-    settled = fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S   # FlightComputer._fence_wind
-    wn, we = (fs[FS.W_N], fs[FS.W_E]) if settled else (0.0, 0.0)
+    wn, we = _fence_wind(fp, fs)
     critical, nominal = geofence_check(fp, m[M_POS:M_POS + 3], m[M_VEL:M_VEL + 3], wn, we)
     mode = int(fs[FS.MODE])
     if not critical:
@@ -191,10 +208,11 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     ratio = density / fp[FP.STAND_RHO]
     _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags)
     mode = int(fs[FS.MODE])
-    if mode == ASCENT and fs[FS.BOOSTING] == 0.0 and alt > ESTIMATOR_CLEAR_M:
-        if fp[FP.HAS_PAYLOAD] != 0.0:   # the wind is estimated in the hover only
-            _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
-            wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
+    hovering = mode == ASCENT and fs[FS.BOOSTING] == 0.0 and alt > ESTIMATOR_CLEAR_M
+    if (hovering or mode == MICROGRAVITY) and fp[FP.HAS_PAYLOAD] != 0.0:   # the hover and the coast
+        _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
+        wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
+    if hovering:
         fs[FS.HOVER_TICKS] += 1.0   # FlightComputer._hover_tick
         if fs[FS.HOVER_TICKS] * fp[FP.DT] >= HOVER_WIND_S:
             fs[FS.BOOSTING] = 1.0
@@ -205,7 +223,7 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
         thrust = 0.0
         for i in range(4):
             thrust += _static_thrust(fp, fpv, ftt, m[M_SERVO + i])
-        model_update(fp, fs, _zero_g_accel_z(fp, m), _coast_drag_n(fp, m, density), ratio * thrust)
+        model_update(fp, fs, _zero_g_accel_z(fp, m), _coast_drag_n(fp, fs, m, density), ratio * thrust)
     gain = _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio) if boost else 0.0
     if mode == MICROGRAVITY and _drift_leaves_cone(fp, m, alt, climb):
         enter(fs, ev, t, BRAKING, BRAKING, -1.0)   # MissionLogic.brake
@@ -233,17 +251,24 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
         return GROUND_IDLE_FRACTION * weight, 0.0, 0.0
     if mode == MICROGRAVITY:
         accel_z = _zero_g_accel_z(fp, m) - fs[FS.E_X + 2]
-        ff = feedforward_n(fs, _coast_drag_n(fp, m, density))
+        ff = feedforward_n(fs, _coast_drag_n(fp, fs, m, density))
         thrust = 0.0
         if fp[FP.D_ON] != 0.0:   # FlightComputer._thrust_now_n: the detector's servo model
             for i in range(4):
                 thrust += _static_thrust(fp, fpv, ftt, fs[FS.D_POS + i])
-        return zero_g_step(fp, fs, accel_z, ff, ratio * thrust, fp[FP.D_ON] != 0.0), 0.0, 0.0
+        collective = zero_g_step(fp, fs, accel_z, ff, ratio * thrust, fp[FP.D_ON] != 0.0)
+        if fs[FS.ZG_ENGAGED] == 0.0:   # level until the loop engages
+            return collective, 0.0, 0.0
+        un, ue, ud = _air_velocity(fp, fs, m)
+        roll, pitch = coast_tilt(un, ue, ud, rpy[2])
+        return collective, roll, pitch
     an, ae = lateral_acceleration((0.0, 0.0), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
     boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
     vn, ve = _drift_velocity(fp, fs, m, alt, climb, density) if boost else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:
-        an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve))
+        lead = thrust_lateral_acceleration((m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]), up_f)
+        an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve), (fs[FS.W_N], fs[FS.W_E]),
+                                    0.5 * density * fp[FP.W_CDA] / mass, lead)
     if boost or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
         return t_full, roll, pitch
