@@ -30,7 +30,7 @@ QUOTED = [
     ("zgtool report reports/mission", "0.000356"),
     ("zgtool report data/freefall", "0.614"),
     ("zgtool diagnose", "[1.596, 1.605]"),
-    ("zgtool diagnose", "0.2498 [0.2405"),
+    ("zgtool diagnose", "0.2497 [0.2404"),
 ]
 
 
