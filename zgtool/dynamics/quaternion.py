@@ -19,6 +19,11 @@ def rotation_matrix(qw, qx, qy, qz):
     )
 
 
+def body_z_ned(qw, qx, qy, qz):
+    """The body z axis in NED: R(q)'s third column (the third row of R^T)."""
+    return 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+
+
 def body_to_ned(r, x, y, z):
     return (r[0] * x + r[1] * y + r[2] * z, r[3] * x + r[4] * y + r[5] * z, r[6] * x + r[7] * y + r[8] * z)
 

@@ -107,7 +107,8 @@ def lateral_acceleration(pos_sp_ne, pos_ne, vel_ne) -> tuple[float, float]:
 def drift_acceleration(vel_ne, target_ne, wind_ne, drag_per_m: float, accel_ne) -> tuple[float, float]:
     """Lateral acceleration (m/s^2, N, E) that takes the ground velocity to ``target_ne`` (the
     boost's drift with the air mass), limited as the position hold's. The velocity is led by
-    DRIFT_LEAD_S of the present thrust's lateral acceleration ``accel_ne``: at the boost's 3 g a
+    DRIFT_LEAD_S of the present thrust's lateral acceleration ``accel_ne`` (minus body z's
+    horizontal part times the body-z specific force): at the boost's 3 g a
     tilt the angle loop has not yet taken back is 0.5 m/s^2 a degree, and without the lead the
     drift ran on 0.35 s past its target (Monte Carlo seed 1, run 161: 1.68 against 1.23 m/s).
     Less the push the lateral drag gives, c |u| u with u = wind - velocity and
@@ -120,13 +121,6 @@ def drift_acceleration(vel_ne, target_ne, wind_ne, drag_per_m: float, accel_ne) 
     if norm > 3.0:
         an, ae = an * 3.0 / norm, ae * 3.0 / norm
     return an, ae
-
-
-def thrust_lateral_acceleration(q, up_specific_mps2: float) -> tuple[float, float]:
-    """Horizontal acceleration (m/s^2, N, E) of the thrust at attitude q (w, x, y, z) and body-z
-    specific force up_specific_mps2 (thrust along -z body: minus body z's NED row times it)."""
-    qw, qx, qy, qz = q
-    return -2.0 * (qx * qz + qw * qy) * up_specific_mps2, -2.0 * (qy * qz - qw * qx) * up_specific_mps2
 
 
 class AltitudeHold:

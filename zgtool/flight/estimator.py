@@ -125,7 +125,8 @@ def kalman_update(x: list[float], p: list[list[float]], q_diag, h, z: float, r: 
 
 
 class WindEstimator:
-    """Horizontal wind from the lateral drag the accelerometer feels in the boost: thrust acts
+    """Horizontal wind from the lateral drag the accelerometer feels (the flight computer runs it
+    in the hover and the coast, not the boost: see FORCE_FILTER_S below): thrust acts
     along body z only, so the body-x and -y specific force is the lateral drag,
     f = -rho (S C_d)_lat u_a |u_a| / (2 m), which inverts to the air-relative body velocity
     u_a = -sign(f) sqrt(2 m |f| / (rho (S C_d)_lat)); with the body-z airspeed taken as the ground

@@ -13,14 +13,13 @@ from zgtool.constants import G0
 from zgtool.control.gains import GainSet
 from zgtool.control.mixer import mix
 from zgtool.dynamics.plant import air_density, curve_lookup
-from zgtool.dynamics.quaternion import rotation_matrix, to_euler
+from zgtool.dynamics.quaternion import body_z_ned, rotation_matrix, to_euler
 from zgtool.safety.fault_detector import TAU_TOLERANCE, ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, coast_tilt,
-                                      drift_acceleration, lateral_acceleration, thrust_lateral_acceleration,
-                                      tilt_for_acceleration)
+                                      drift_acceleration, lateral_acceleration, tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
 from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS, WindEstimator, ZeroGModelEstimator, drift_fraction
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
@@ -350,8 +349,9 @@ class FlightComputer:
         vt = self._drift_velocity(m.pos, alt, climb, density) if boost else (0.0, 0.0)
         if vt != (0.0, 0.0):
             # enter the coast drifting with the air mass, as fast as the nominal cone allows
+            zn, ze, _ = body_z_ned(*m.q)    # the thrust's lateral acceleration: -z_b up_f
             an, ae = drift_acceleration(m.vel[:2], vt, self.wind.wind_ne, 0.5 * density * self.wind.cda / self.mass,
-                                        thrust_lateral_acceleration(m.q, up_f))
+                                        (-zn * up_f, -ze * up_f))
         if boost or mode == MissionMode.BRAKING:
             return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
         hover = mode == MissionMode.ASCENT
@@ -457,10 +457,9 @@ class FlightComputer:
         return m.vel[0] - wn, m.vel[1] - we, m.vel[2]
 
     def _body_z_speed(self, m: Measurements) -> float:
-        qw, qx, qy, qz = m.q
+        zn, ze, zd = body_z_ned(*m.q)
         un, ue, ud = self._air_velocity(m)
-        # third row of R^T: body z axis in NED
-        return (2 * (qx * qz + qw * qy)) * un + (2 * (qy * qz - qw * qx)) * ue + (1 - 2 * (qx * qx + qy * qy)) * ud
+        return zn * un + ze * ue + zd * ud
 
     def _allocate(self, collective, torque, ratio, mode) -> Decision:
         positions, level = rotor_positions(self.vehicle, self.model, self.inverter, collective / 4.0, torque, ratio,

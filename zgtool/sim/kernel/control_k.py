@@ -30,7 +30,6 @@ tilt_for_acceleration = njit(cache=True, error_model="numpy")(controller.tilt_fo
 lateral_acceleration = njit(cache=True, error_model="numpy")(controller.lateral_acceleration)
 drift_acceleration = njit(cache=True, error_model="numpy")(controller.drift_acceleration)
 coast_tilt = njit(cache=True, error_model="numpy")(controller.coast_tilt)
-thrust_lateral_acceleration = njit(cache=True, error_model="numpy")(controller.thrust_lateral_acceleration)
 
 
 @njit(cache=True, error_model="numpy")

@@ -10,6 +10,7 @@ import math
 from numba import njit
 
 from zgtool.constants import G0
+from zgtool.dynamics import quaternion
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
 from zgtool.flight import estimator, flight_computer
 from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS
@@ -17,8 +18,7 @@ from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, 
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
 from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, coast_tilt, compensate, drift_acceleration,
-                                         inverse_position, thrust_lateral_acceleration,
-                                         lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
+                                         inverse_position, lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
                                          zero_g_reset, zero_g_step)
 from zgtool.sim.kernel.estimate_k import bias_observe, feedforward_n, model_update, wind_update
 from zgtool.sim.kernel.layout import FENCE_CRITICAL, FENCE_NOMINAL, FP, FS, REASON_CRITICAL, REASON_NOMINAL, \
@@ -38,6 +38,7 @@ COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
 time_to_window_end_s = njit(cache=True, error_model="numpy")(flight_computer.time_to_window_end_s)
 drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
+body_z_ned = njit(cache=True, error_model="numpy")(quaternion.body_z_ned)
 
 
 @njit(cache=True, error_model="numpy")
@@ -57,9 +58,9 @@ def _air_velocity(fp, fs, m):
 
 @njit(cache=True, error_model="numpy")
 def _body_z_speed(fp, fs, m):
-    qw, qx, qy, qz = m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]
+    zn, ze, zd = body_z_ned(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3])
     un, ue, ud = _air_velocity(fp, fs, m)
-    return (2 * (qx * qz + qw * qy)) * un + (2 * (qy * qz - qw * qx)) * ue + (1 - 2 * (qx * qx + qy * qy)) * ud
+    return zn * un + ze * ue + zd * ud
 
 
 @njit(cache=True, error_model="numpy")
@@ -266,9 +267,9 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
     boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
     vn, ve = _drift_velocity(fp, fs, m, alt, climb, density) if boost else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:
-        lead = thrust_lateral_acceleration((m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]), up_f)
+        zn, ze, _ = body_z_ned(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3])
         an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve), (fs[FS.W_N], fs[FS.W_E]),
-                                    0.5 * density * fp[FP.W_CDA] / mass, lead)
+                                    0.5 * density * fp[FP.W_CDA] / mass, (-zn * up_f, -ze * up_f))
     if boost or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
         return t_full, roll, pitch
