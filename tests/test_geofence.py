@@ -243,14 +243,15 @@ def test_wind_moves_the_landing_point_by_the_air_mass(reference_vehicle):
 
 
 def test_the_faulted_monte_carlo_cut_in_the_wind_falls_inside_the_fence(reference_vehicle):
-    # Run 198 of the faulted Monte Carlo (seed 1): a slow servo 1 s into the boost, 1.93 m/s of
-    # wind. With a calm fall in the critical test it was cut late and drifted to 26.1 m of the
-    # 25 m fence; with the wind estimate in the fall it is cut a tick earlier, inside (24.5 m).
+    # Run 125 of the faulted Monte Carlo (seed 1), 1.53 m/s of wind: cut at the critical volume,
+    # it falls with the wind and lands inside (23.6 m of the 25 m fence). (Before the 10 s hover
+    # moved the faults' times, run 198 was this case: with a calm fall in the critical test it
+    # was cut late and drifted to 26.1 m; with the wind estimate in the fall, 24.5 m.)
     from zgtool.sim.montecarlo import load_dispersions, run_chunk
     from zgtool.sim.simulator import SimConfig
     from zgtool.tuning.defaults import resolve_gains
 
     (row,) = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
-                       [198], True)
+                       [125], True)
     assert row["exit_status"] == "terminated" and row["inside_geofence"], row
     assert row["max_radius_m"] < reference_vehicle.geofence.radius_m

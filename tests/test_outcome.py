@@ -24,10 +24,10 @@ def vehicle():
 
 @pytest.fixture(scope="module")
 def stuck(vehicle):
-    # Issue 11 item 3: rotor 2 stuck in the boost (1 s in: it starts at 9.4 s, after the hover):
+    # Issue 11 item 3: rotor 2 stuck in the boost (1 s in: it starts at 17.4 s, after the hover):
     # abort, then the critical volume is breached
     # and the motors are cut while the vehicle is still climbing fast.
-    return fly(vehicle, resolve_gains(vehicle), SimConfig(faults=(FaultSpec(2, "stuck", 10.4),)), seed=0)
+    return fly(vehicle, resolve_gains(vehicle), SimConfig(faults=(FaultSpec(2, "stuck", 18.4),)), seed=0)
 
 
 def _fall_speed(height_m: float, mass_kg: float, drag_area_m2: float, density: float) -> float:

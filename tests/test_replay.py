@@ -79,13 +79,13 @@ def test_fault_detector_over_the_log(reference_vehicle):
     from zgtool.sim.simulator import SimConfig, simulate_mission
 
     veh = reference_vehicle
-    out = simulate_mission(veh, resolve_gains(veh), SimConfig(faults=(FaultSpec(2, "stuck", 12.0),)),
+    out = simulate_mission(veh, resolve_gains(veh), SimConfig(faults=(FaultSpec(2, "stuck", 20.0),)),
                            np.random.default_rng(5))
     summary = replay_summary(out.log, veh)[1]
     rotors = {f["rotor"]: f["detected_s"] for f in summary["faults"]}
     assert 2 in rotors
     # a stuck servo departs from its model as soon as the command moves: flagged within 1 s
-    assert 12.0 <= rotors[2] <= 13.0
+    assert 20.0 <= rotors[2] <= 21.0
     assert f"rotor 2 flagged at {rotors[2]:.3f} s" in summary["fault_detector"]
 
 

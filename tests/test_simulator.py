@@ -130,7 +130,7 @@ def test_fixed_pitch_cannot_hold_zero_g(vehicle, gains, mission):
 
 @pytest.mark.parametrize("kind", ["stuck", "runaway", "slow", "loss"])
 def test_each_fault_is_detected_and_aborts(vehicle, gains, kind):
-    t_fault = 10.4   # in the boost (1 s in, after the hover), where every kind matters
+    t_fault = 18.4   # in the boost (1 s in, after the hover), where every kind matters
     res = fly(vehicle, gains, SimConfig(faults=(FaultSpec(2, kind, t_fault),)), seed=3)
     d = res.to_dict(vehicle)
     f = d["faults"][0]

@@ -204,7 +204,7 @@ def test_wind_estimator_inverts_the_lateral_drag():
 
 
 def test_drift_velocity_is_capped_by_the_nominal_cone(reference_vehicle):
-    from zgtool.flight.flight_computer import drift_room_m, time_to_window_end_s, window_edge_mps
+    from zgtool.flight.drift_plan import drift_room_m, time_to_window_end_s, window_edge_mps
 
     fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
     fc.wind.samples, fc.wind.wind_ne = 1000, (0.4, 0.0)
@@ -239,6 +239,55 @@ def test_drift_fraction_minimises_the_apex_airspeed():
     assert drift_fraction(0.42, 0.3) == 0.0 and drift_fraction(2.0, 0.3) == pytest.approx(0.955)
 
 
+def test_mean_wind_sigma_is_the_spread_of_a_sampled_average():
+    # first-order Gauss-Markov gusts (the Monte Carlo's), averaged over a span: the spread of the
+    # averages of 4,000 sampled records is the closed form's within 4 % (the sampling error of a
+    # standard deviation from n records is 1 / sqrt(2 n), 1.1 %)
+    from zgtool.flight.estimator import mean_wind_sigma
+
+    sigma, corr, dt, rng = 0.3, 2.0, 0.01, np.random.default_rng(11)
+    a = math.exp(-dt / corr)
+    for span in (2.0, 10.0):
+        g = rng.normal(0.0, sigma, 4000)
+        total = np.zeros_like(g)
+        for _ in range(int(round(span / dt))):
+            g = a * g + sigma * math.sqrt(1.0 - a * a) * rng.normal(size=g.size)
+            total += g
+        assert np.std(total * dt / span) == pytest.approx(mean_wind_sigma(sigma, corr, span), rel=0.04)
+    assert mean_wind_sigma(sigma, corr, 0.0) == sigma
+
+
+def test_the_hover_holds_upwind_and_the_drift_counts_from_there(reference_vehicle):
+    # 1.5 m/s of steady wind from the north, no gusts: the hover ends upwind (south) of the launch
+    # point by HOVER_UPWIND_SHARE of the drift's share of the cone's room at the hover altitude (within 0.15 m: the
+    # position loop's lag), and the boost's first drift target has that much more room than from
+    # the launch point
+    from zgtool.flight.drift_plan import (HOVER_UPWIND_SHARE, cone_room_m, drift_room_m, time_to_window_end_s,
+                                          window_edge_mps)
+    from zgtool.flight.flight_computer import HOVER_ALTITUDE_M
+    from zgtool.flight.mission import MissionMode
+    from zgtool.sim.simulator import prepare, simulate_mission_python
+
+    cfg = SimConfig(wind_ned_mps=(1.5, 0.0, 0.0), max_time_s=24.0)
+    prep = prepare(reference_vehicle, resolve_gains(reference_vehicle), cfg, np.random.default_rng(0))
+    fc, calls = prep.fc, []
+    plan = fc._drift_velocity
+    fc._drift_velocity = lambda *a: calls.append((a, plan(*a))) or calls[-1][1]
+    out = simulate_mission_python(prep, cfg)
+    pos, alt, climb, _ = calls[0][0]
+    fraction, wn, we, speed = fc._drift_share()
+    assert 0.9 < fraction < 1.0
+    p = fc.mission.plan
+    t_s = time_to_window_end_s(alt, climb, p.apex_m, window_edge_mps(reference_vehicle),
+                               p.max_total_thrust_n / p.mass_kg - 9.80665)
+    downwind_m = (pos[0] * wn + pos[1] * we) / speed
+    assert downwind_m == pytest.approx(-cone_room_m(fc.geofence, HOVER_ALTITUDE_M) * HOVER_UPWIND_SHARE * fraction, abs=0.15)
+    assert math.hypot(*calls[0][1]) == pytest.approx((drift_room_m(reference_vehicle, fc.geofence) - downwind_m) / t_s,
+                                                     rel=1e-9)
+    assert not any("nominal" in e for _, e in fc.geofence_events)
+    assert any(mode == MissionMode.MICROGRAVITY for _, mode, *_ in out.events)
+
+
 def test_coast_tilt_puts_body_z_on_the_airspeed():
     # body axes from the setpoints (ZYX Euler): far from the apex the lateral airspeed left is
     # u_h c^2 / (u_d^2 + c^2); at the apex the body is level; the tilt is capped
@@ -271,7 +320,7 @@ def test_the_drift_lead_takes_out_the_angle_loops_overshoot(reference_vehicle, m
     from zgtool.sim.simulator import prepare, simulate_mission_python
 
     def drift_error():
-        cfg = SimConfig(wind_ned_mps=(2.0, 0.0, 0.0), max_time_s=20.0)
+        cfg = SimConfig(wind_ned_mps=(2.0, 0.0, 0.0), max_time_s=28.0)
         prep = prepare(reference_vehicle, resolve_gains(reference_vehicle), cfg, np.random.default_rng(0))
         fc, targets = prep.fc, []
         plan = fc._drift_velocity
@@ -297,7 +346,8 @@ def test_drift_acceleration_cancels_the_lateral_drag_push():
 
 
 def test_a_drift_that_would_leave_the_cone_brakes_once_the_window_is_over(reference_vehicle):
-    from zgtool.flight.flight_computer import Measurements, cone_room_m
+    from zgtool.flight.drift_plan import cone_room_m
+    from zgtool.flight.flight_computer import Measurements
 
     fc = FlightComputer(reference_vehicle, build_model(reference_vehicle), resolve_gains(reference_vehicle), 0.004)
     room = cone_room_m(fc.geofence, reference_vehicle.mission.park_altitude_m)
@@ -307,10 +357,10 @@ def test_a_drift_that_would_leave_the_cone_brakes_once_the_window_is_over(refere
                          (1500.0,) * 4)
         return fc._drift_leaves_cone(m, alt, climb)
 
-    # free fall from 90 m at 25 m/s down to the park altitude takes 1.81 s
-    t = (math.sqrt(25.0 ** 2 + 2 * 9.80665 * 60.0) - 25.0) / 9.80665
-    assert leaves(room - 0.9 * t, 1.0, -25.0) and not leaves(room - 1.1 * t, 1.0, -25.0)
-    # still inside the required window and its margin (g0 (2 + 0.4) s = 23.5 m/s)
+    # free fall from 90 m at 27 m/s down to the park altitude takes 1.70 s
+    t = (math.sqrt(27.0 ** 2 + 2 * 9.80665 * 60.0) - 27.0) / 9.80665
+    assert leaves(room - 0.9 * t, 1.0, -27.0) and not leaves(room - 1.1 * t, 1.0, -27.0)
+    # still inside the required window and its margin (g0 (2 + 0.6) s = 25.5 m/s)
     assert not leaves(room + 1.0, 1.0, -23.0)
 
 

@@ -42,20 +42,34 @@ WALK_PER_RTS = (0.01, 0.005, 1e-4)
 
 
 #: Turbulence the drift is designed for (m/s, 1 sigma per horizontal axis): a calm test day's,
-#: MIL-F-8785C's low-altitude sigma = 0.1 W20 with W20 = 3 m/s at 6 m (the Monte Carlo's gusts).
-#: The hover reads the air at its end, gust included, and the apex ~5 s later meets another gust
-#: (correlated over ~2 s): drift_fraction weighs the estimate by what it can know.
+#: MIL-F-8785C's low-altitude sigma = 0.1 W20 with W20 = 3 m/s at 6 m (the Monte Carlo's gusts),
+#: and its correlation time (s, first-order Gauss-Markov, as the Monte Carlo's). The apex meets
+#: the air ~5 s after the hover: a gust of its own, so the drift can only aim at the mean wind.
 TURBULENCE_SIGMA_MPS = 0.3
+TURBULENCE_CORRELATION_S = 2.0
 
 
-def drift_fraction(estimate_mps: float, turbulence_sigma_mps: float) -> float:
-    """Fraction of the hover's wind estimate to drift with. What matters is the airspeed at the
-    apex, r = (1 - a) W + g_apex - a g_hover for a drift a (W + g_hover), the gusts independent
-    with variance s^2 per axis: E|r|^2 = (1 - a)^2 |W|^2 + 2 s^2 (1 + a^2), least at
-    a = |W|^2 / (|W|^2 + 2 s^2). |W|^2 is unknown, but E|W_est|^2 = |W|^2 + 2 s^2, so
-    a = 1 - 2 s^2 / |W_est|^2, kept >= 0: the positive-part James-Stein shrinkage (Efron & Morris,
-    JASA 68, 1973). No drift below sqrt(2) s (0.42 m/s), 82 % of a 1 m/s estimate, 95 % at 2."""
-    spread = 2.0 * turbulence_sigma_mps * turbulence_sigma_mps
+def mean_wind_sigma(turbulence_sigma_mps: float, correlation_s: float, span_s: float) -> float:
+    """1-sigma error (m/s per axis) of the mean wind taken as the plain average of a span_s record
+    of first-order Gauss-Markov gusts (autocovariance s^2 exp(-|t|/c)): the variance of a time
+    average is (1/T) int_{-T}^{T} (1 - |t|/T) C(t) dt (Papoulis & Pillai, Probability, Random
+    Variables and Stochastic Processes, 4th ed., 2002, sec. 12-1, ergodicity), here
+    s^2 (2 c / T) (1 - (c / T)(1 - exp(-T / c))). 0.26 m/s over 2 s, 0.17 over 10 s."""
+    if span_s <= 0.0:
+        return turbulence_sigma_mps
+    x = correlation_s / span_s
+    return turbulence_sigma_mps * math.sqrt(2.0 * x * (1.0 - x * (1.0 - math.exp(-1.0 / x))))
+
+
+def drift_fraction(estimate_mps: float, estimate_sigma_mps: float) -> float:
+    """Fraction of the hover's mean-wind estimate to drift with. What matters is the airspeed at
+    the apex, r = (1 - a) W + g_apex - a e for a drift a (W + e), the apex's gust g_apex and the
+    estimate's error e independent, e of variance s^2 per axis: E|r|^2 = (1 - a)^2 |W|^2 +
+    E|g_apex|^2 + 2 a^2 s^2, least at a = |W|^2 / (|W|^2 + 2 s^2). |W|^2 is unknown, but
+    E|W_est|^2 = |W|^2 + 2 s^2, so a = 1 - 2 s^2 / |W_est|^2, kept >= 0: the positive-part
+    James-Stein shrinkage (Efron & Morris, JASA 68, 1973). For s = 0.17 m/s (10 s of hover,
+    mean_wind_sigma): no drift below 0.24 m/s, 94 % of a 1 m/s estimate, 99 % at 2."""
+    spread = 2.0 * estimate_sigma_mps * estimate_sigma_mps
     if estimate_mps * estimate_mps <= spread:
         return 0.0
     return 1.0 - spread / (estimate_mps * estimate_mps)
@@ -135,7 +149,9 @@ class WindEstimator:
     FORCE_FILTER_S: long enough to tame the sensor's noise before the square root (an odd
     function, so zero-mean noise stays zero-mean), short against the boost's attitude changes,
     since a body-axis value that lags the rotation it is turned with turns 40 m/s of climb into
-    a false wind (1 mrad is 0.04 m/s)."""
+    a false wind (1 mrad is 0.04 m/s). Where ``average`` is asked (the hover), the unfiltered
+    wind readings are also summed: their plain mean over the hover is the drift's estimate of the
+    mean wind (``mean_ne``), which a low-pass, reading the gust of its last FILTER_S, is not."""
 
     FILTER_S = 0.5
     FORCE_FILTER_S = 0.05
@@ -147,8 +163,17 @@ class WindEstimator:
         self.force_xy = (0.0, 0.0)
         self.wind_ne = (0.0, 0.0)
         self.samples = 0
+        self.sum_ne = (0.0, 0.0)
+        self.averaged = 0
 
-    def update(self, accel_xy, rotation, vel_ned, density: float) -> None:
+    @property
+    def mean_ne(self) -> tuple[float, float]:
+        """Mean of the readings summed so far (N, E), m/s; the low-passed estimate without any."""
+        if not self.averaged:
+            return self.wind_ne
+        return self.sum_ne[0] / self.averaged, self.sum_ne[1] / self.averaged
+
+    def update(self, accel_xy, rotation, vel_ned, density: float, average: bool = False) -> None:
         if self.cda <= 0.0:
             return
         first = not self.samples
@@ -162,3 +187,6 @@ class WindEstimator:
         a = 1.0 if first else self.alpha
         self.wind_ne = tuple(w + a * (wind[i] - w) for i, w in enumerate(self.wind_ne))
         self.samples += 1
+        if average:
+            self.sum_ne = (self.sum_ne[0] + wind[0], self.sum_ne[1] + wind[1])
+            self.averaged += 1

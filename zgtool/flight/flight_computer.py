@@ -18,10 +18,13 @@ from zgtool.safety.fault_detector import TAU_TOLERANCE, ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
+from zgtool.flight.drift_plan import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, HOVER_UPWIND_SHARE, cone_room_m, drift_room_m,
+                                      time_to_window_end_s, window_edge_mps)
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, coast_tilt,
                                       drift_acceleration, lateral_acceleration, tilt_for_acceleration)
 from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
-from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS, WindEstimator, ZeroGModelEstimator, drift_fraction
+from zgtool.flight.estimator import (TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS, WindEstimator, ZeroGModelEstimator,
+                                    drift_fraction, mean_wind_sigma)
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
 
 #: Collective (fraction of the weight) while sitting on the ground before the ascent.
@@ -33,8 +36,6 @@ GROUND_IDLE_FRACTION = 0.6
 MIN_YAW_EFFECTIVENESS_M = 1e-2
 #: Share of the hover thrust per rotor that yaw may move between the spin pairs.
 YAW_THRUST_SHARE = 0.5
-#: Kept in hand by the critical-volume test for what its ballistic model leaves out.
-CRITICAL_MARGIN_M = 1.0
 #: Relative uncertainty of the drag coefficients the critical-volume test allows for (2 sigma of
 #: the 15 % the Monte Carlo disperses: C_d is not measured on each build).
 DRAG_UNCERTAINTY = 0.3
@@ -50,22 +51,18 @@ MANUAL_BEFORE_SWITCH_S = 1.0
 ESTIMATOR_CLEAR_M = 2.0
 #: The wind estimate is used once it has filtered this long (its time constant: 0.5 s).
 WIND_SETTLE_S = 0.5
-#: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
-#: `zgtool tune`) and the lateral loop's first step, counted in the drift's room.
-BRAKE_RESPONSE_S = 0.5
 #: The ascent starts with a hover this high (m) while the wind is estimated, clear of the ground's
 #: effect on the rotors (T_IGE/T_OGE = 1/(1 - (R/4z)^2), Cheeseman & Bennett, ARC R&M 3021, 1955:
 #: 3e-4 at 5 m for the 0.33 m rotor) and of the ground's reaction the estimators do not model.
 HOVER_ALTITUDE_M = 5.0
-#: The boost starts once the wind estimate has filtered this long in the hover (s): four time
-#: constants of its filter (WindEstimator.FILTER_S), 98 % of a step. Started from the ground, the
-#: ~1.3 s boost had the estimate only in its last half second and entered the coast at a third of
-#: the drift it asked for (1.5 to 2 m/s of wind: 36 % of the Monte Carlo's runs held 4 s).
-HOVER_WIND_S = 2.0
-#: The drift's plan and its early braking keep the required window this much longer at each end
-#: (s): the report's 5 Hz zero-phase low-pass spreads the braking's onset 0.28 s back into the
-#: coast, so a braking at the window's very edge cut the scored window to 3.7-3.9 s.
-WINDOW_MARGIN_S = 0.4
+#: The boost starts after this long in the hover (s), over which the wind readings are averaged
+#: for the drift (WindEstimator.mean_ne): the apex meets a gust of its own ~5 s later, so the drift
+#: can only aim at the mean wind, and the average of 10 s of the design turbulence is 0.17 m/s off
+#: it (mean_wind_sigma) where a 0.5 s low-pass at the hover's end read 0.27 m/s of gust. Started
+#: from the ground, the ~1.3 s boost had the estimate only in its last half second and entered the
+#: coast at a third of the drift it asked for (1.5 to 2 m/s of wind: 36 % of the Monte Carlo's
+#: runs held 4 s).
+HOVER_WIND_S = 10.0
 #: Modes in which the rotor-thrust monitor runs (off the ground, power on).
 FLYING = frozenset({MissionMode.ASCENT, MissionMode.MICROGRAVITY, MissionMode.BRAKING, MissionMode.HOLD,
                     MissionMode.ABORT})
@@ -144,41 +141,6 @@ def zero_g_sensor_sigma(vehicle) -> float:
     if pay is None:
         return vehicle.imu.accel_noise_sigma_mps2
     return pay.accel_noise_density_mps2_rthz * math.sqrt(min(pay.rate_hz, vehicle.imu.rate_hz) / 2.0)
-
-
-def window_edge_mps(vehicle) -> float:
-    """Speed (m/s) at the ends of the required window centred on the apex, WINDOW_MARGIN_S
-    wider on each side: g0 (t_req / 2 + margin)."""
-    return G0 * (vehicle.mission.required_duration_s / 2.0 + WINDOW_MARGIN_S)
-
-
-def cone_room_m(fence, altitude_m: float) -> float:
-    """The nominal cone's radius at an altitude less the critical margin (m)."""
-    return fence.cone_base_radius_m + fence.cone_slope * altitude_m - CRITICAL_MARGIN_M
-
-
-def drift_room_m(vehicle, fence) -> float:
-    """Room of the coast's drift with the air mass (m): the cone at the altitude where the
-    required window ends, edge^2 / (2 g0) under the planned apex (past it the drift is stopped
-    by an early braking, FlightComputer._drift_leaves_cone)."""
-    edge = window_edge_mps(vehicle)
-    return cone_room_m(fence, vehicle.mission.apex_m - edge * edge / (2.0 * G0))
-
-
-def time_to_window_end_s(alt_m: float, climb_mps: float, apex_m: float, edge_mps: float,
-                         boost_mps2: float) -> float:
-    """Time (s) from a state of the boost to the end of the required window, plus
-    BRAKE_RESPONSE_S (an early braking's tilt takes that to bite): the rest of the boost at a
-    constant net acceleration a up to the coast's entry speed v_c, (v_c - w) / a, then the coast
-    to the window's end, (v_c + edge) / g0. The boost from climb w at altitude h and the vacuum
-    coast meet at the apex H when (v_c^2 - w^2) / (2 a) + v_c^2 / (2 g0) = H - h, so
-    v_c^2 = (2 a (H - h) + w^2) g0 / (a + g0); with a the full thrust's, drag left out, v_c and
-    the time come out long (the real boost is slower and enters lower), so the drift's cap is
-    safe; at the coast's entry v_c is the climb and the time the coast's alone."""
-    w = max(climb_mps, 0.0)
-    a = max(boost_mps2, 1.0)
-    v_c = max(w, math.sqrt((2.0 * a * max(apex_m - alt_m, 0.0) + w * w) * G0 / (a + G0)))
-    return (v_c - w) / a + (v_c + edge_mps) / G0 + BRAKE_RESPONSE_S
 
 
 def measured_thrust_n(plant, servo_pos_us) -> float:
@@ -276,7 +238,7 @@ class FlightComputer:
             # (WindEstimator). In the coast the attitude moves slowly and the estimate follows the
             # gusts the coast's tilt turns against (coast_tilt): a hover's estimate 1.5 s old was
             # 1 m/s off in a 3-sigma gust of the Monte Carlo's calm day (seed 1, run 14).
-            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density)
+            self.wind.update(m.payload_accel[:2], rotation_matrix(*m.q), m.vel, density, average=hovering)
         if hovering:
             self._hover_tick()
         if self._learns_model() and alt > ESTIMATOR_CLEAR_M:
@@ -344,7 +306,8 @@ class FlightComputer:
             # level until the loop engages: tilted while the boost's thrust decays, the coast's
             # tilt pushed 0.1 m/s off the drift in 2 m/s of wind
             return thrust, coast_tilt(*self._air_velocity(m), rpy[2]) if self.zero_g.engaged else (0.0, 0.0)
-        an, ae = lateral_acceleration((0.0, 0.0), m.pos[:2], m.vel[:2])
+        base = self._hover_base_ne() if mode == MissionMode.ASCENT else (0.0, 0.0)
+        an, ae = lateral_acceleration(base, m.pos[:2], m.vel[:2])
         boost = mode == MissionMode.ASCENT and self.boosting
         vt = self._drift_velocity(m.pos, alt, climb, density) if boost else (0.0, 0.0)
         if vt != (0.0, 0.0):
@@ -360,8 +323,8 @@ class FlightComputer:
         return self.mass * (G0 + acc_up) / max(tilt, 0.7), tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)
 
     def _hover_tick(self) -> None:
-        """One tick of the hover before the boost (clear of the ground); the boost starts once the
-        wind estimate has filtered HOVER_WIND_S. The altitude hold's integral is left for the
+        """One tick of the hover before the boost (clear of the ground); the boost starts after
+        HOVER_WIND_S of it, the span of the drift's mean wind. The altitude hold's integral is left for the
         park altitude's hold."""
         self.hover_ticks += 1
         if self.hover_ticks * self.dt >= HOVER_WIND_S:
@@ -404,24 +367,44 @@ class FlightComputer:
                 > cone_room_m(self.geofence, plan.park_altitude_m))
 
     def _drift_velocity(self, pos, alt: float, climb: float, density: float) -> tuple[float, float]:
-        """Ground velocity (N, E) to enter the coast with: the wind estimate, shrunk by what the
-        turbulence makes of it (drift_fraction), capped so that the drift stays inside the
-        nominal cone until the required window ends (drift_room_m). The drift is counted from where the vehicle is now
-        along the wind, over the time to the window's end (time_to_window_end_s). The lateral
+        """Ground velocity (N, E) to enter the coast with: the hover's mean wind, shrunk by its
+        error (drift_fraction, mean_wind_sigma), capped so that the drift stays inside the nominal
+        cone until the required window ends (drift_room_m). The drift is counted from where the
+        vehicle is now along the wind (upwind of the launch point after the hover,
+        _hover_base_ne), over the time to the window's end (time_to_window_end_s). The lateral
         drag adds no push: the boost's drift loop cancels it (drift_acceleration), the coast's
         tilt turns it onto the axis the 0-g loop cancels (coast_tilt)."""
-        wn, we = self.wind.wind_ne
-        speed = math.hypot(wn, we)
-        fraction = drift_fraction(speed, TURBULENCE_SIGMA_MPS)
-        if self.wind.samples * self.dt < WIND_SETTLE_S or fraction <= 0.0:
+        fraction, wn, we, speed = self._drift_share()
+        if fraction <= 0.0:
             return 0.0, 0.0
         plan = self.mission.plan
         t_s = time_to_window_end_s(alt, climb, plan.apex_m, window_edge_mps(self.vehicle),
                                    plan.max_total_thrust_n / plan.mass_kg - G0)
-        downwind_m = max((pos[0] * wn + pos[1] * we) / speed, 0.0)
+        downwind_m = (pos[0] * wn + pos[1] * we) / speed   # < 0 from the hover's upwind base
         cap = max(drift_room_m(self.vehicle, self.geofence) - downwind_m, 0.0) / t_s
         scale = min(cap, fraction * speed) / speed
         return wn * scale, we * scale
+
+    def _drift_share(self) -> tuple[float, float, float, float]:
+        """The share of the hover's mean wind the drift takes (drift_fraction, 0 until the
+        estimate has filtered WIND_SETTLE_S), the mean wind (N, E) and its speed (m/s)."""
+        wn, we = self.wind.mean_ne
+        speed = math.hypot(wn, we)
+        spread = mean_wind_sigma(TURBULENCE_SIGMA_MPS, TURBULENCE_CORRELATION_S, self.wind.averaged * self.dt)
+        fraction = drift_fraction(speed, spread)
+        if self.wind.samples * self.dt < WIND_SETTLE_S:
+            fraction = 0.0
+        return fraction, wn, we, speed
+
+    def _hover_base_ne(self) -> tuple[float, float]:
+        """Where the hover holds (N, E, m): upwind of the launch point by HOVER_UPWIND_SHARE of the
+        drift's share of the nominal cone's room at the hover altitude, so that the drift that
+        follows has that much more of the cone (at 2 m/s of wind, 0.7 m: +0.09 m/s of its cap)."""
+        fraction, wn, we, speed = self._drift_share()
+        if fraction <= 0.0:
+            return 0.0, 0.0
+        back = cone_room_m(self.geofence, HOVER_ALTITUDE_M) * HOVER_UPWIND_SHARE * fraction / speed
+        return -wn * back, -we * back
 
     def _coast_thrust_n(self, m: Measurements, density: float) -> float:
         """Feed-forward thrust of the 0-g coast: the modelled drag through the drag and thrust

@@ -62,7 +62,7 @@ def load_dispersions(path: str | Path | None = None) -> Dispersions:
     bad = [k for k in kinds if k not in FAULT_KINDS]
     if bad:
         raise ZgtoolError(f"{src}: [faults] kinds: unknown kind '{bad[0]}'")
-    window = faults.get("window_s", [6.0, 20.0])
+    window = faults.get("window_s", [6.0, 28.0])
     if (not isinstance(window, list) or len(window) != 2 or not all(_is_number(w) for w in window)
             or not 0 <= window[0] < window[1] < math.inf):
         raise ZgtoolError(f"{src}: [faults] window_s: needs [start, end] in s with 0 <= start < end")
@@ -231,7 +231,9 @@ def run_monte_carlo(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Di
             rows.extend(chunk_rows)
             if progress:
                 progress(len(rows), n)
-    return pd.DataFrame(sorted(rows, key=lambda r: r["run"]))
+    table = pd.DataFrame(sorted(rows, key=lambda r: r["run"]))
+    # a campaign without a single detection has only None there: keep the column float (NaN)
+    return table.astype({"detected_s": float}) if "detected_s" in table else table
 
 
 def _chunk_task(vehicle, gains, base, disp, seed, random_faults, indices):

@@ -26,8 +26,9 @@ def bias_observe(fs, n_slot, sum_slot, accel, q):
 
 
 @njit(cache=True, error_model="numpy")
-def wind_update(fp, fs, accel_x, accel_y, r, vel, density):
-    """WindEstimator.update: lateral drag -> air-relative velocity -> wind (N, E), low-passed."""
+def wind_update(fp, fs, accel_x, accel_y, r, vel, density, average):
+    """WindEstimator.update: lateral drag -> air-relative velocity -> wind (N, E), low-passed;
+    the readings summed where ``average`` (the hover's mean wind)."""
     cda = fp[FP.W_CDA]
     if cda <= 0.0:
         return
@@ -46,6 +47,10 @@ def wind_update(fp, fs, accel_x, accel_y, r, vel, density):
     fs[FS.W_N] = fs[FS.W_N] + a * (wind_n - fs[FS.W_N])
     fs[FS.W_E] = fs[FS.W_E] + a * (wind_e - fs[FS.W_E])
     fs[FS.W_SAMPLES] += 1.0
+    if average:
+        fs[FS.W_SUM] = fs[FS.W_SUM] + wind_n
+        fs[FS.W_SUM + 1] = fs[FS.W_SUM + 1] + wind_e
+        fs[FS.W_AVERAGED] += 1.0
 
 
 @njit(cache=True, error_model="numpy")

@@ -12,9 +12,10 @@ from numba import njit
 from zgtool.constants import G0
 from zgtool.dynamics import quaternion
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
-from zgtool.flight import estimator, flight_computer
-from zgtool.flight.estimator import TURBULENCE_SIGMA_MPS
-from zgtool.flight.flight_computer import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, ESTIMATOR_CLEAR_M,
+from zgtool.flight import drift_plan, estimator
+from zgtool.flight.estimator import TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS
+from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, HOVER_UPWIND_SHARE
+from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M,
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
 from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, coast_tilt, compensate, drift_acceleration,
@@ -36,8 +37,9 @@ FC_WORK = M_SIZE + 4 + 9 + 3 + 4 + 4
 _P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOUT["kt_n_per_radps2"]
 COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
-time_to_window_end_s = njit(cache=True, error_model="numpy")(flight_computer.time_to_window_end_s)
+time_to_window_end_s = njit(cache=True, error_model="numpy")(drift_plan.time_to_window_end_s)
 drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
+mean_wind_sigma = njit(cache=True, error_model="numpy")(estimator.mean_wind_sigma)
 body_z_ned = njit(cache=True, error_model="numpy")(quaternion.body_z_ned)
 
 
@@ -92,15 +94,45 @@ def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
 
 
 @njit(cache=True, error_model="numpy")
+def _hover_mean_wind(fs):
+    """WindEstimator.mean_ne: the hover's mean reading (N, E), the low-passed one without any."""
+    n = fs[FS.W_AVERAGED]
+    if n == 0.0:
+        return fs[FS.W_N], fs[FS.W_E]
+    return fs[FS.W_SUM] / n, fs[FS.W_SUM + 1] / n
+
+
+@njit(cache=True, error_model="numpy")
+def _drift_share(fp, fs):
+    """FlightComputer._drift_share: drift fraction, the hover's mean wind (N, E) and its speed."""
+    wn, we = _hover_mean_wind(fs)
+    speed = math.hypot(wn, we)
+    spread = mean_wind_sigma(TURBULENCE_SIGMA_MPS, TURBULENCE_CORRELATION_S, fs[FS.W_AVERAGED] * fp[FP.DT])
+    fraction = drift_fraction(speed, spread)
+    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S:
+        fraction = 0.0
+    return fraction, wn, we, speed
+
+
+@njit(cache=True, error_model="numpy")
+def _hover_base_ne(fp, fs):
+    """FlightComputer._hover_base_ne: the hover's hold point (N, E), upwind by HOVER_UPWIND_SHARE of
+    the drift's share of the cone's room at the hover altitude (cone_room_m)."""
+    fraction, wn, we, speed = _drift_share(fp, fs)
+    if fraction <= 0.0:
+        return 0.0, 0.0
+    back = (fp[FP.G_CONE0] + fp[FP.G_SLOPE] * HOVER_ALTITUDE_M - CRITICAL_MARGIN_M) * HOVER_UPWIND_SHARE * fraction / speed
+    return -wn * back, -we * back
+
+
+@njit(cache=True, error_model="numpy")
 def _drift_velocity(fp, fs, m, alt, climb, density):
     """FlightComputer._drift_velocity: the boost's drift target (N, E), m/s."""
-    wn, we = fs[FS.W_N], fs[FS.W_E]
-    speed = math.hypot(wn, we)
-    fraction = drift_fraction(speed, TURBULENCE_SIGMA_MPS)
-    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S or fraction <= 0.0:
+    fraction, wn, we, speed = _drift_share(fp, fs)
+    if fraction <= 0.0:
         return 0.0, 0.0
     t_s = time_to_window_end_s(alt, climb, fp[FP.APEX], fp[FP.WINDOW_EDGE], fp[FP.MAX_TOTAL_T] / fp[FP.MASS] - G0)
-    downwind_m = max((m[M_POS] * wn + m[M_POS + 1] * we) / speed, 0.0)
+    downwind_m = (m[M_POS] * wn + m[M_POS + 1] * we) / speed
     cap = max(fp[FP.DRIFT_ROOM] - downwind_m, 0.0) / t_s
     scale = min(cap, fraction * speed) / speed
     return wn * scale, we * scale
@@ -212,7 +244,7 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     hovering = mode == ASCENT and fs[FS.BOOSTING] == 0.0 and alt > ESTIMATOR_CLEAR_M
     if (hovering or mode == MICROGRAVITY) and fp[FP.HAS_PAYLOAD] != 0.0:   # the hover and the coast
         _rotation_k(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3], r)
-        wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density)
+        wind_update(fp, fs, m[M_PAY], m[M_PAY + 1], r, m[M_VEL:M_VEL + 3], density, hovering)
     if hovering:
         fs[FS.HOVER_TICKS] += 1.0   # FlightComputer._hover_tick
         if fs[FS.HOVER_TICKS] * fp[FP.DT] >= HOVER_WIND_S:
@@ -263,7 +295,8 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
         un, ue, ud = _air_velocity(fp, fs, m)
         roll, pitch = coast_tilt(un, ue, ud, rpy[2])
         return collective, roll, pitch
-    an, ae = lateral_acceleration((0.0, 0.0), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
+    bn, be = _hover_base_ne(fp, fs) if mode == ASCENT else (0.0, 0.0)
+    an, ae = lateral_acceleration((bn, be), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
     boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
     vn, ve = _drift_velocity(fp, fs, m, alt, climb, density) if boost else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:

@@ -73,7 +73,7 @@ FS = _layout("FS", [
     ("PID", PID_STATE * 6), ("ALT_INT", 1),
     ("ZG_FILT", 1), ("ZG_INT", 1), ("ZG_PREV", 1), ("ZG_ENGAGED", 1), ("ZG_TICKS", 1), ("ZG_DIST", 1),
     ("CMP_HAS_PREV", 1), ("CMP_PREV", 4), ("CMP_RATE", 4), ("CMP_DIR", 4),
-    ("W_FX", 1), ("W_FY", 1), ("W_N", 1), ("W_E", 1), ("W_SAMPLES", 1),
+    ("W_FX", 1), ("W_FY", 1), ("W_N", 1), ("W_E", 1), ("W_SAMPLES", 1), ("W_SUM", 2), ("W_AVERAGED", 1),
     # the hover before the boost (FlightComputer.boosting, hover_ticks)
     ("BOOSTING", 1), ("HOVER_TICKS", 1),
     ("E_X", 3), ("E_P", 9),

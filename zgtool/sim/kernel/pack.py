@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from zgtool.errors import ZgtoolError
-from zgtool.flight.flight_computer import cone_room_m, drift_room_m, window_edge_mps
+from zgtool.flight.drift_plan import cone_room_m, drift_room_m, window_edge_mps
 from zgtool.flight.inversion import ThrustInverter
 from zgtool.io.flightlog import PAYLOAD_ACC, FlightLog
 from zgtool.models.servo import lag_gain
@@ -115,6 +115,7 @@ def flight_state(prep) -> np.ndarray:
         fs[FS.E_P + 3 * i:FS.E_P + 3 * i + 3] = row
     fs[FS.LAST_CMD:FS.LAST_CMD + 4] = fc.last_commands
     fs[[FS.BOOSTING, FS.HOVER_TICKS]] = (fc.boosting, fc.hover_ticks)
+    fs[[FS.W_SUM, FS.W_SUM + 1, FS.W_AVERAGED]] = (*fc.wind.sum_ne, fc.wind.averaged)
     return fs
 
 
