@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from zgtool.cli.main import app
-from zgtool.sim.montecarlo import load_dispersions, run_chunk, run_monte_carlo
+from zgtool.sim.montecarlo import load_dispersions, rows_table, run_chunk, run_monte_carlo
 from zgtool.sim.simulator import SimConfig
 from zgtool.tuning.defaults import resolve_gains
 
@@ -40,9 +40,9 @@ def test_chunk_size_does_not_change_the_table(campaign, local_table):
     assert list(local_table["run"]) == list(range(N)) and local_table["seed"].nunique() == N
     assert local_table["fault"].str.len().gt(0).all()                 # every run drew a fault
     vehicle, gains, base, _, seed, disp = campaign
-    # one chunk of runs 2 and 0, out of order: the same rows as in the campaign
-    rows = pd.DataFrame(run_chunk(vehicle, gains, base, disp, seed, [2, 0], True))
-    pd.testing.assert_frame_equal(rows, local_table.iloc[[2, 0]].reset_index(drop=True), check_exact=True)
+    # one chunk of runs 2 and 0, out of order: the same rows as in the campaign, in run order
+    rows = rows_table(run_chunk(vehicle, gains, base, disp, seed, [2, 0], True))
+    pd.testing.assert_frame_equal(rows, local_table.iloc[[0, 2]].reset_index(drop=True), check_exact=True)
 
 
 @pytest.fixture(scope="module")

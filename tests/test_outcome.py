@@ -70,12 +70,12 @@ def test_sentence_and_rows_say_it_in_words(stuck):
 
     o = stuck.mission_outcome
     text = o.describe()
-    for words in ("terminated", "motors cut at 10.96 s", "hit the ground at", f"{o.ground_impact.speed_mps:.1f} m/s",
+    for words in ("terminated", "motors cut at 18.97 s", "hit the ground at", f"{o.ground_impact.speed_mps:.1f} m/s",
                   "from the launch point"):
         assert words in text, text
     rows = dict(_outcome_rows(o))
     assert rows["exit status"] == "terminated"
-    assert rows["motors cut at"] == f"10.96 s, {o.ended.altitude_m:.1f} m up"
+    assert rows["motors cut at"] == f"18.97 s, {o.ended.altitude_m:.1f} m up"
     assert rows["hit the ground at"].endswith(f"{o.ground_impact.speed_mps:.1f} m/s")
 
 

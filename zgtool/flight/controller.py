@@ -24,9 +24,12 @@ POS_KD_PER_S = 1.6           # lateral velocity -> acceleration (1/s)
 DRIFT_KD_PER_S = 2.0
 #: Lead (s) of the drift's velocity by the thrust's lateral acceleration, the lag of the angle
 #: loop and the thrust behind a lateral command (its rise time 0.32 s): flown in 1 and 2 m/s of
-#: steady wind the coast drifts 0.29 and 0.27 m/s past the target without it, 0.05 and 0.01 m/s
-#: past at 0.2 s, 0.00 and 0.03 m/s short at 0.25 s, 0.01 and 0.09 m/s short at 0.3 s.
-DRIFT_LEAD_S = 0.25
+#: steady wind (no gusts, the hover held upwind) the coast drifts 0.25 and 0.29 m/s past the
+#: target without it, -0.02 to +0.07 m/s off at 0.15 s (three noise seeds), 0.04-0.14 m/s short at
+#: 0.25 s (0.25 s before the hover was held upwind and the window's plan widened). The nominal
+#: Monte Carlo holding 4 s, seeds 1 / 2 / 3: 0.1 s 94 / 94 / 95 %, 0.15 s 96 / 92.5 / 94 %,
+#: 0.25 s 94.5 / 92.5 / 93 %.
+DRIFT_LEAD_S = 0.15
 #: The 0-g coast turns the body's z axis onto the air-relative velocity (coast_tilt): at most this
 #: far from the vertical,
 COAST_TILT_MAX_RAD = math.radians(20.0)

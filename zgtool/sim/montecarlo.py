@@ -231,8 +231,13 @@ def run_monte_carlo(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Di
             rows.extend(chunk_rows)
             if progress:
                 progress(len(rows), n)
+    return rows_table(rows)
+
+
+def rows_table(rows) -> pd.DataFrame:
+    """The campaign's table from its rows, in run order. A campaign without a single detection
+    has only None in ``detected_s``: the column stays float (NaN), as in any other campaign."""
     table = pd.DataFrame(sorted(rows, key=lambda r: r["run"]))
-    # a campaign without a single detection has only None there: keep the column float (NaN)
     return table.astype({"detected_s": float}) if "detected_s" in table else table
 
 
