@@ -164,9 +164,9 @@ def test_monte_carlo_row_durations_are_the_reports(vehicle, gains):
     # A Monte Carlo row scores only the durations it keeps (zgtool.report.quick); each must be
     # the full score's own number, to the bit: same conditioning, same window arithmetic. Run 0
     # of seed 7 is flown again through `fly` (the full MissionResult) with the same draw.
-    from zgtool.sim.montecarlo import _job, fly_jobs, load_dispersions
+    from zgtool.sim.montecarlo import fly_jobs, run_job, load_dispersions
 
-    job = _job(vehicle, gains, SimConfig(), load_dispersions(), 7, 0, False)
+    job = run_job(vehicle, gains, SimConfig(), load_dispersions(), 7, 0, False)
     (row,) = fly_jobs([job])
     full = fly(job.build, job.gains, job.config, seed=job.seed, truth=job.truth)
     i = int(np.argmin(np.abs(np.log(np.asarray(full.score_true.curve_thresholds_g) / 1e-2))))

@@ -14,6 +14,7 @@ from rich.table import Table
 
 from zgtool.cli.common import JsonOpt, VehicleOpt, console, handle_errors, load_vehicle_opt, write_json_opt
 from zgtool.cli.guards import RunFolder, check_outputs, vehicle_inputs
+from zgtool.errors import ZgtoolError
 from zgtool.io.atomic import check_dir_target
 
 #: What each kind of run puts in --out.
@@ -65,7 +66,8 @@ def simulate_command(
         replay: Annotated[Optional[Path], typer.Option("--replay", dir_okay=False,
                                                        help="Replay a recorded flight (CSV or ULog).")] = None,
         budget: Annotated[bool, typer.Option("--budget", help="Noise budget: fly once more with each contributor "
-                                             "off in turn; print each one's share of the coast's residual.")] = False,
+                                             "off in turn; print each one's share of the coast's residual. With "
+                                             "--monte-carlo: each missed run flown so, naming what rescues it.")] = False,
         yes: Annotated[bool, typer.Option("--yes", help="Run a --monte-carlo estimated to take over an "
                                                         "hour (refused without it, with the estimate).")] = False,
         overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace a non-empty --out folder "
@@ -95,11 +97,14 @@ def simulate_command(
                        faults=tuple(parse_fault(f) for f in fault or ()), max_time_s=max_time_s,
                        sensor_noise=not no_noise)
     gain_set = resolve_gains(veh, gains)
-    if budget:
+    if budget and not monte_carlo:
         return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
+        if budget and random_faults:
+            raise ZgtoolError("--budget with --monte-carlo explains a nominal campaign's misses: "
+                              "drop --random-faults (a faulted run misses by its fault)")
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
-                            overwrite, not no_figures, engine=engine, scheduler=scheduler)
+                            overwrite, not no_figures, engine=engine, scheduler=scheduler, explain=budget)
     _single(veh, gain_set, config, seed, out, json, overwrite, not no_figures)
 
 
@@ -214,7 +219,7 @@ def _outcome_rows(o) -> list[tuple[str, str]]:
 
 
 def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out, json, confirm_long,
-                 overwrite, figures=True, **engine) -> None:
+                 overwrite, figures=True, explain=False, **engine) -> None:
     from zgtool.io.atomic import atomic_dir
     from zgtool.sim.montecarlo import load_dispersions, run_monte_carlo, summarize, write_monte_carlo
 
@@ -223,6 +228,8 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         df = run_monte_carlo(veh, gain_set, config, n, seed, disp, random_faults, progress=bar.update,
                              confirm_long=confirm_long, **engine)
     summary = summarize(df, veh.mission.required_duration_s)
+    if explain:
+        summary.update(_explain_misses(veh, gain_set, config, seed, disp, df))
     with atomic_dir(out, replace=overwrite) as tmp:
         write_monte_carlo(df, summary, veh, tmp, figures=figures)
     write_json_opt(json, summary)
@@ -241,7 +248,31 @@ def _monte_carlo(veh, gain_set, config, n, seed, dispersions, random_faults, out
         table.add_row("faults detected", f"{summary['faults_detected']} / {summary['faulted_runs']}")
     table.add_row("false alarms", str(summary["false_alarms"]))
     console.print(table)
+    if explain:
+        _print_misses(summary, veh.mission.required_duration_s)
     console.print(f"wrote {escape(str(out))}/ ({', '.join(_written(MONTE_CARLO_FILES, figures))})")
+
+
+def _explain_misses(veh, gain_set, config, seed, disp, df) -> dict:
+    from zgtool.sim.misses import explain_misses, missed_runs, misses_summary
+
+    runs = missed_runs(df, veh.mission.required_duration_s)
+    with _RunProgress(max(len(runs), 1), "noise budget of the misses") as bar:
+        found = explain_misses(veh, gain_set, config, disp, seed, runs, progress=lambda k: bar.update(k, len(runs)))
+    return misses_summary(found)
+
+
+def _print_misses(summary, required_s: float) -> None:
+    misses = summary["misses"]
+    table = Table(title=f"the {len(misses)} runs under {required_s:g} s (true), each flown with one contributor off")
+    for col in ("run", "wind (m/s)", "window (s)", "held without"):
+        table.add_column(col, justify="left" if col == "held without" else "right")
+    for m in misses:
+        table.add_row(str(m["run"]), f"{m['wind_mps']:.2f}", f"{m['longest_window_true_s']:.2f}",
+                      ", ".join(m["rescued_by"]) or "no single one")
+    console.print(table)
+    tally = ", ".join(f"{name} {k}" for name, k in summary["misses_rescued_by"].items())
+    console.print(f"  misses each contributor's removal alone rescues: {escape(tally)}")
 
 
 def _budget(veh, gain_set, config, seed, json) -> None:

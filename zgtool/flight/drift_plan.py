@@ -8,8 +8,12 @@ import math
 
 from zgtool.constants import G0
 
-#: Kept in hand by the critical-volume test for what its ballistic model leaves out.
-CRITICAL_MARGIN_M = 1.0
+#: Kept inside the nominal cone by the drift's plan and its early braking (m): the early
+#: braking already looks BRAKE_RESPONSE_S ahead. 1 m (the critical test's margin, which it was)
+#: braked gusty runs whose drift ran a few cm/s over the plan 0.3-0.7 s before the window's end:
+#: 96 / 92.5 / 94 % of the nominal Monte Carlo held 4 s (seeds 1-3), 97 / 95 / 95.5 % at 0.5 m,
+#: with no nominal run aborted (a nominal-volume breach) at either.
+CONE_MARGIN_M = 0.5
 #: Time (s) an early braking takes to start steering back: the angle loop's rise time (0.32 s,
 #: `zgtool tune`) and the lateral loop's first step, counted in the drift's room.
 BRAKE_RESPONSE_S = 0.5
@@ -18,12 +22,14 @@ BRAKE_RESPONSE_S = 0.5
 #: 3 g step through the servo lag crosses 1e-3 g 0.43 s early under the score's filter), so a
 #: braking 0.4 s past the window's end cut the scored window to 3.8-3.95 s (measured).
 WINDOW_MARGIN_S = 0.6
-#: Share of the nominal cone's room at the hover altitude (less the critical margin) the hover
-#: moves upwind by, times the drift's fraction: the whole room gave 96.5 / 94 / 97 % of the
-#: nominal Monte Carlo's runs 4 s under 1e-3 g (seeds 1-3; half: 94.5 / 92.5 / 93), but one
-#: faulted run of 600 left the geofence (27 m: a servo stuck in the hold after an early braking,
-#: 8 m downwind at 83 m, cut, and the tumbling body glided past what the critical volume's
-#: ballistic fall allows). Half kept all 600 inside.
+#: Share of the nominal cone's room at the hover altitude (cone_room_m) the hover moves upwind
+#: by, times the drift's fraction. The whole room gave 96.5 / 94 / 97 % of the nominal Monte
+#: Carlo's runs 4 s under 1e-3 g (seeds 1-3, before the 0.15 s lead and the 0.5 m cone margin;
+#: half: 94.5 / 92.5 / 93), and one faulted run of 600 left the geofence (seed 2, run 43, 27 m: a
+#: servo stuck in the hold after an early braking, 8 m downwind at 83 m, cut, and the tumbling
+#: body glided past what the critical volume's ballistic fall allows). That glide takes about
+#: one faulted run in a thousand out in every configuration, this session's start included
+#: (seeds 1-9), so one exit does not tell the shares apart; half is kept as the cautious one.
 HOVER_UPWIND_SHARE = 0.5
 
 
@@ -34,8 +40,8 @@ def window_edge_mps(vehicle) -> float:
 
 
 def cone_room_m(fence, altitude_m: float) -> float:
-    """The nominal cone's radius at an altitude less the critical margin (m)."""
-    return fence.cone_base_radius_m + fence.cone_slope * altitude_m - CRITICAL_MARGIN_M
+    """The nominal cone's radius at an altitude less CONE_MARGIN_M (m)."""
+    return fence.cone_base_radius_m + fence.cone_slope * altitude_m - CONE_MARGIN_M
 
 
 def drift_room_m(vehicle, fence) -> float:

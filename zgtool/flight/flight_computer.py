@@ -18,7 +18,7 @@ from zgtool.safety.fault_detector import TAU_TOLERANCE, ServoFaultDetector
 from zgtool.safety.geofence import Geofence
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.flight.inversion import ServoCompensator, ThrustInverter
-from zgtool.flight.drift_plan import (BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, HOVER_UPWIND_SHARE, cone_room_m, drift_room_m,
+from zgtool.flight.drift_plan import (BRAKE_RESPONSE_S, HOVER_UPWIND_SHARE, cone_room_m, drift_room_m,
                                       time_to_window_end_s, window_edge_mps)
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, coast_tilt,
                                       drift_acceleration, lateral_acceleration, tilt_for_acceleration)
@@ -36,6 +36,8 @@ GROUND_IDLE_FRACTION = 0.6
 MIN_YAW_EFFECTIVENESS_M = 1e-2
 #: Share of the hover thrust per rotor that yaw may move between the spin pairs.
 YAW_THRUST_SHARE = 0.5
+#: Kept in hand by the critical-volume test for what its ballistic model leaves out.
+CRITICAL_MARGIN_M = 1.0
 #: Relative uncertainty of the drag coefficients the critical-volume test allows for (2 sigma of
 #: the 15 % the Monte Carlo disperses: C_d is not measured on each build).
 DRAG_UNCERTAINTY = 0.3

@@ -192,7 +192,7 @@ def check_runs(n: int, seed: int, base: SimConfig, workers: int, confirm_long: b
                              confirm="confirm_long")
 
 
-def _job(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, index: int, random_faults: bool) -> RunJob:
+def run_job(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, index: int, random_faults: bool) -> RunJob:
     """Run ``index``'s arguments; its stream is the index-th child of SeedSequence(seed)."""
     child = np.random.SeedSequence(seed, spawn_key=(index,))
     build, truth, cfg = draw_run(vehicle, disp, base, np.random.default_rng(child.spawn(1)[0]), random_faults)
@@ -204,7 +204,7 @@ def run_chunk(vehicle, gains, base: SimConfig, disp: Dispersions, seed: int, ind
     """The rows of runs ``indices`` of the Monte Carlo ``seed``: the unit of work an engine ships.
     Run i draws everything from the i-th child of SeedSequence(seed), so a row does not depend
     on which chunk, worker or engine ran it."""
-    return fly_jobs([_job(vehicle, gains, base, disp, seed, i, random_faults) for i in indices])
+    return fly_jobs([run_job(vehicle, gains, base, disp, seed, i, random_faults) for i in indices])
 
 
 def run_monte_carlo(vehicle, gains, base: SimConfig, n: int, seed: int, disp: Dispersions,

@@ -125,8 +125,7 @@ class MissionResult:
         """The layered geofence's verdict over the logged track (zgtool.safety.geofence), with the
         critical volume as the flight computer tests it (same margin and drag uncertainty), so
         ``first_critical_breach_s`` is when the flight computer saw the breach."""
-        from zgtool.flight.drift_plan import CRITICAL_MARGIN_M
-        from zgtool.flight.flight_computer import DRAG_UNCERTAINTY
+        from zgtool.flight.flight_computer import CRITICAL_MARGIN_M, DRAG_UNCERTAINTY
         from zgtool.safety.geofence import Geofence
 
         log = self.outcome.log

@@ -14,7 +14,7 @@ from zgtool.dynamics import quaternion
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
 from zgtool.flight import drift_plan, estimator
 from zgtool.flight.estimator import TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS
-from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, CRITICAL_MARGIN_M, HOVER_UPWIND_SHARE
+from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, CONE_MARGIN_M, HOVER_UPWIND_SHARE
 from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M,
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
@@ -121,7 +121,7 @@ def _hover_base_ne(fp, fs):
     fraction, wn, we, speed = _drift_share(fp, fs)
     if fraction <= 0.0:
         return 0.0, 0.0
-    back = (fp[FP.G_CONE0] + fp[FP.G_SLOPE] * HOVER_ALTITUDE_M - CRITICAL_MARGIN_M) * HOVER_UPWIND_SHARE * fraction / speed
+    back = (fp[FP.G_CONE0] + fp[FP.G_SLOPE] * HOVER_ALTITUDE_M - CONE_MARGIN_M) * HOVER_UPWIND_SHARE * fraction / speed
     return -wn * back, -we * back
 
 
@@ -143,7 +143,7 @@ def _drift_leaves_cone(fp, m, alt, climb):
     """FlightComputer._drift_leaves_cone: would the drift leave the cone (ahead, or past the window)?"""
     t_r = BRAKE_RESPONSE_S
     ahead = alt + climb * t_r - 0.5 * G0 * t_r * t_r
-    room = fp[FP.G_CONE0] + fp[FP.G_SLOPE] * ahead - CRITICAL_MARGIN_M   # cone_room_m
+    room = fp[FP.G_CONE0] + fp[FP.G_SLOPE] * ahead - CONE_MARGIN_M   # cone_room_m
     if math.hypot(m[M_POS] + m[M_VEL] * t_r, m[M_POS + 1] + m[M_VEL + 1] * t_r) > room:
         return True
     if climb >= -fp[FP.WINDOW_EDGE]:
