@@ -23,14 +23,14 @@ QUOTED = [
     ("zgtool sysid servo", "5.004"),
     ("zgtool tune", "2.12"),
     ("zgtool tune", "103"),
-    ("zgtool simulate --out reports/mission", "6.804"),
+    ("zgtool simulate --out reports/mission", "6.924"),
     ("zgtool simulate --out reports/mission", "117.35"),
     ("zgtool simulate --fault 2:stuck@18.4", "27.4 m/s"),
     ("zgtool simulate --fault 2:stuck@18.4", "87.5"),
     ("zgtool report reports/mission", "0.000474"),
     ("zgtool report data/freefall", "0.614"),
-    ("zgtool diagnose", "[1.597, 1.606]"),
-    ("zgtool diagnose", "0.2502 [0.2418"),
+    ("zgtool diagnose", "[1.597, 1.605]"),
+    ("zgtool diagnose", "0.2496 [0.2412"),
 ]
 
 

@@ -416,3 +416,38 @@ def test_healthy_servos_off_the_vehicle_file_fly_the_mission(reference_vehicle, 
     assert result.outcome.exit_status == "completed"
     assert not result.outcome.faults
     assert result.score_true.longest_window_s >= 4.0
+
+
+def test_the_brakings_ramp_keeps_the_window_to_its_onset(reference_vehicle):
+    # the braking's thrust rises on a smoothstep (flat at both ends), and under the score's 5 Hz
+    # zero-phase filter the reference mission's 1e-3 g window now ends 0.28 s before the braking
+    # starts (a step through the servo lag ended it 0.53 s before; the smoothstep's own 0.22 s
+    # plus the filter's spread of the servo's reply)
+    from zgtool.flight.mission import BRAKE_RAMP_S, MissionMode, brake_ramp
+    from zgtool.sim.run import fly
+
+    h = 1e-6
+    assert brake_ramp(-1.0) == 0.0 and brake_ramp(BRAKE_RAMP_S) == 1.0 and brake_ramp(9.0) == 1.0
+    assert brake_ramp(0.5 * BRAKE_RAMP_S) == pytest.approx(0.5)
+    assert brake_ramp(h) / h < 1e-4 and (1.0 - brake_ramp(BRAKE_RAMP_S - h)) / h < 1e-4
+    r = fly(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), seed=0)
+    braking = next(t for t, mode, *_ in r.outcome.events if mode == MissionMode.BRAKING)
+    end = max(b for a, b in r.score_true.windows if b - a >= 4.0)
+    assert braking - 0.35 < end < braking
+
+
+def test_the_thrust_curve_and_offset_dispersions_reach_the_plant_only(reference_vehicle):
+    # the flight computer's file keeps the stand curve and no offset; the plant's thrust is scaled
+    # (through its stand density) and its accelerometer offset drawn, each within 3 sigma
+    from zgtool.sim.montecarlo import draw_run, load_dispersions
+
+    disp = load_dispersions()
+    scales, offsets = [], []
+    for k in range(200):
+        build, truth, _ = draw_run(reference_vehicle, disp, SimConfig(), np.random.default_rng(k), False)
+        assert build.thrust_curve == reference_vehicle.thrust_curve and "accel_bias" not in build.effects
+        scales.append(reference_vehicle.thrust_curve.stand_air_density_kg_m3 / truth.thrust_curve.stand_air_density_kg_m3)
+        offsets += list(truth.effects["accel_bias"].values())
+    assert np.std(scales) == pytest.approx(disp.thrust_curve_rel_sigma, rel=0.15)      # 200 draws: 5 % spread
+    assert np.std(offsets) == pytest.approx(disp.accel_bias_sigma_mps2, rel=0.1)       # 600 draws
+    assert max(abs(s - 1.0) for s in scales) <= 3 * disp.thrust_curve_rel_sigma + 1e-12

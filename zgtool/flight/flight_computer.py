@@ -22,7 +22,7 @@ from zgtool.flight.drift_plan import (BRAKE_RESPONSE_S, HOVER_UPWIND_SHARE, cone
                                       time_to_window_end_s, window_edge_mps)
 from zgtool.flight.controller import (AltitudeHold, AttitudeController, SpecificForceLoop, coast_tilt,
                                       drift_acceleration, lateral_acceleration, tilt_for_acceleration)
-from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan
+from zgtool.flight.mission import MissionLogic, MissionMode, MissionPlan, brake_ramp
 from zgtool.flight.estimator import (TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS, WindEstimator, ZeroGModelEstimator,
                                     drift_fraction, mean_wind_sigma)
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US, VehicleModel, actuator_params
@@ -213,6 +213,7 @@ class FlightComputer:
         # axes and a lateral drag area to invert (without them the boost starts from the ground)
         self.boosting = vehicle.payload_accelerometer is None or af.lateral_drag_area_m2 <= 0.0
         self.hover_ticks = 0
+        self.coast_collective_n = 0.0    # the 0-g loop's last collective: where the braking ramps from
         self.faults_detected: list[tuple[int, float]] = []
         self.geofence_events: list[tuple[float, str]] = []
         self.last_commands = [vehicle.servo.neutral_us] * 4
@@ -256,7 +257,9 @@ class FlightComputer:
             return Decision(self.last_commands, mode, True, False, 0)
         if mode == MissionMode.MICROGRAVITY and self.mission.entered_s == t:
             self.zero_g.reset(zero_g_accel_z(m))
-        collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio)
+        collective, sp_rp = self._collective(mode, m, rpy, alt, climb, density, ratio, t)
+        if mode == MissionMode.MICROGRAVITY:
+            self.coast_collective_n = collective
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
 
@@ -295,7 +298,7 @@ class FlightComputer:
             return 0.0, 0.0
         return self.wind.wind_ne
 
-    def _collective(self, mode, m, rpy, alt, climb, density, ratio):
+    def _collective(self, mode, m, rpy, alt, climb, density, ratio, t):
         """Total thrust (N, up) and roll/pitch setpoints for the mode."""
         weight = self.mass * G0
         t_full = 4.0 * self.model.thrust_max_n * ratio
@@ -318,7 +321,11 @@ class FlightComputer:
             an, ae = drift_acceleration(m.vel[:2], vt, self.wind.wind_ne, 0.5 * density * self.wind.cda / self.mass,
                                         (-zn * up_f, -ze * up_f))
         if boost or mode == MissionMode.BRAKING:
-            return t_full, tilt_for_acceleration(an, ae, rpy[2], up_f)
+            thrust = t_full
+            if mode == MissionMode.BRAKING:   # from the coast's thrust, on a smoothstep (brake_ramp)
+                c0 = self.coast_collective_n
+                thrust = c0 + (t_full - c0) * brake_ramp(t - self.mission.entered_s)
+            return thrust, tilt_for_acceleration(an, ae, rpy[2], up_f)
         hover = mode == MissionMode.ASCENT
         acc_up = self.altitude.step(HOVER_ALTITUDE_M if hover else self.vehicle.mission.park_altitude_m, alt, climb)
         tilt = math.cos(rpy[0]) * math.cos(rpy[1])

@@ -26,6 +26,10 @@ ABORTABLE = frozenset({MissionMode.COUNTDOWN, MissionMode.ASCENT, MissionMode.MI
 #: Fraction of the full collective counted on for braking (the rest is attitude headroom).
 BRAKE_THRUST_FRACTION = 0.85
 BRAKE_MARGIN_M = 1.0
+#: The braking's thrust rises from the coast's to full over this long (s), on a smoothstep: a step
+#: (through the servo lag) crossed 1e-3 g 0.43 s before the braking under the score's 5 Hz
+#: zero-phase filter, a 0.3 s smoothstep 0.22 s before. The stopping distance counts its half.
+BRAKE_RAMP_S = 0.3
 SETTLE_TIME_S = 2.0
 
 
@@ -49,6 +53,13 @@ def apex_prediction(alt_m: float, climb_mps: float, coast_speed_gain_mps: float)
     decaying excess thrust still adds (computed by the flight computer from the servo model)."""
     v = climb_mps + max(coast_speed_gain_mps, 0.0)
     return alt_m + v * abs(v) / (2.0 * G0)
+
+
+def brake_ramp(elapsed_s: float) -> float:
+    """Share (0 to 1) of the braking's thrust step taken ``elapsed_s`` into it: the smoothstep
+    3 x^2 - 2 x^3 of x = elapsed / BRAKE_RAMP_S, whose slope is zero at both ends."""
+    x = min(max(elapsed_s / BRAKE_RAMP_S, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
 
 
 def stopping_distance(descent_mps: float, decel_mps2: float, drag_k_per_m: float) -> float:
@@ -116,7 +127,7 @@ class MissionLogic:
         ratio = density / p.stand_density_kg_m3
         decel = BRAKE_THRUST_FRACTION * p.max_total_thrust_n * ratio / p.mass_kg - G0
         k = 0.5 * density * p.brake_drag_area_m2 / p.mass_kg
-        dist = stopping_distance(-climb, decel, k) + (-climb) * p.servo_tau_s + BRAKE_MARGIN_M
+        dist = stopping_distance(-climb, decel, k) + (-climb) * (p.servo_tau_s + 0.5 * BRAKE_RAMP_S) + BRAKE_MARGIN_M
         return alt - dist <= p.park_altitude_m
 
     def _settle(self, t: float, alt: float, climb: float) -> None:

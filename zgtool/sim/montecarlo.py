@@ -25,7 +25,10 @@ if TYPE_CHECKING:
     from zgtool.vehicle import Vehicle
 
 _DISPERSION_KEYS = ("mass_rel_sigma", "drag_coefficient_rel_sigma", "servo_time_constant_rel_sigma",
-                    "gust_sigma_mps", "gust_correlation_s", "mean_wind_max_mps")
+                    "gust_sigma_mps", "gust_correlation_s", "mean_wind_max_mps", "thrust_curve_rel_sigma",
+                    "accel_bias_sigma_mps2")
+#: Keys a dispersion file may leave out (no spread): added after files without them were written.
+_OPTIONAL_KEYS = ("thrust_curve_rel_sigma", "accel_bias_sigma_mps2")
 
 
 @dataclass(frozen=True)
@@ -36,12 +39,15 @@ class Dispersions:
     gust_sigma_mps: float
     gust_correlation_s: float
     mean_wind_max_mps: float
+    thrust_curve_rel_sigma: float
+    accel_bias_sigma_mps2: float
     fault_kinds: tuple[str, ...]
     fault_window_s: tuple[float, float]
 
 
 def load_dispersions(path: str | Path | None = None) -> Dispersions:
-    """The dispersion TOML: one [dispersion] table of sigmas (every key, each a finite number >= 0)
+    """The dispersion TOML: one [dispersion] table of sigmas (every key but _OPTIONAL_KEYS, each a
+    finite number >= 0)
     and an optional [faults] table; unknown sections and keys are refused (a typo would leave a
     spread silently at its default)."""
     from zgtool.io.structured import read_toml, refuse_unknown_keys
@@ -55,7 +61,7 @@ def load_dispersions(path: str | Path | None = None) -> Dispersions:
             raise ZgtoolError(f"{src}: [{name}]: must be a table, got {type(value).__name__}")
     refuse_unknown_keys(f"{src}: [dispersion]", table, _DISPERSION_KEYS)
     refuse_unknown_keys(f"{src}: [faults]", faults, ("kinds", "window_s"))
-    values = {key: _sigma(src, key, table.get(key)) for key in _DISPERSION_KEYS}
+    values = {key: _sigma(src, key, table.get(key, 0.0 if key in _OPTIONAL_KEYS else None)) for key in _DISPERSION_KEYS}
     kinds = faults.get("kinds", list(FAULT_KINDS))
     if not isinstance(kinds, list) or not kinds or not all(isinstance(k, str) for k in kinds):
         raise ZgtoolError(f"{src}: [faults] kinds: needs a non-empty list of names from {', '.join(FAULT_KINDS)}")
@@ -84,7 +90,12 @@ def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generat
     """One dispersed build: (vehicle file, truth, configuration). Mass and servo time constant
     are measured on each build (scales, `zgtool sysid servo`), so the flight computer's vehicle
     file carries them; the drag coefficient is not measured, so only the truth (the plant) has
-    the dispersed value and the 0-g feed-forward meets it as a model error."""
+    the dispersed value and the 0-g feed-forward meets it as a model error. Likewise the thrust
+    curve (the plant's thrust and torque scaled, through its stand density, by a factor the
+    flight computer's curve does not have: the model estimator's thrust error) and the IMU
+    accelerometer's offset (the ``accel_bias`` effect, which the ground calibration meets). These
+    two are drawn after everything else, so the other draws of a run are those of a file without
+    them."""
     af, servo = vehicle.airframe, vehicle.servo
     def rel(sigma):  # truncated at 3 sigma so no draw is unphysical
         return 1.0 + sigma * float(np.clip(rng.standard_normal(), -3, 3))
@@ -104,7 +115,21 @@ def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generat
     cfg = dataclasses.replace(base, wind_ned_mps=(speed * math.cos(heading), speed * math.sin(heading), 0.0),
                               gust_sigma_mps=disp.gust_sigma_mps, gust_correlation_s=disp.gust_correlation_s,
                               faults=faults)
-    return build, truth, cfg
+    return build, _truth_errors(truth, disp, rel, rng), cfg
+
+
+def _truth_errors(truth, disp: Dispersions, rel, rng: np.random.Generator):
+    """The plant's thrust-curve scale and accelerometer offset (draw_run's last draws)."""
+    if disp.thrust_curve_rel_sigma > 0.0:
+        curve = truth.thrust_curve
+        scale = rel(disp.thrust_curve_rel_sigma)
+        truth = dataclasses.replace(truth, thrust_curve=dataclasses.replace(
+            curve, stand_air_density_kg_m3=curve.stand_air_density_kg_m3 / scale))
+    if disp.accel_bias_sigma_mps2 > 0.0:
+        bias = {f"bias_{a}_mps2": disp.accel_bias_sigma_mps2 * float(np.clip(rng.standard_normal(), -3, 3))
+                for a in "xyz"}
+        truth = dataclasses.replace(truth, effects={**truth.effects, "accel_bias": bias})
+    return truth
 
 
 class RunJob(NamedTuple):

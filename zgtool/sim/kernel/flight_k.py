@@ -12,7 +12,7 @@ from numba import njit
 from zgtool.constants import G0
 from zgtool.dynamics import quaternion
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
-from zgtool.flight import drift_plan, estimator
+from zgtool.flight import drift_plan, estimator, mission
 from zgtool.flight.estimator import TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS
 from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, CONE_MARGIN_M, HOVER_UPWIND_SHARE
 from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M,
@@ -39,6 +39,7 @@ COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
 time_to_window_end_s = njit(cache=True, error_model="numpy")(drift_plan.time_to_window_end_s)
 drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
+brake_ramp = njit(cache=True, error_model="numpy")(mission.brake_ramp)
 mean_wind_sigma = njit(cache=True, error_model="numpy")(estimator.mean_wind_sigma)
 body_z_ned = njit(cache=True, error_model="numpy")(quaternion.body_z_ned)
 
@@ -267,14 +268,16 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
         return mode, True, False, 0
     if mode == MICROGRAVITY and fs[FS.ENTERED] == t:
         zero_g_reset(fs, _zero_g_accel_z(fp, m))
-    collective, sp_roll, sp_pitch = _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio)
+    collective, sp_roll, sp_pitch = _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio, t)
+    if mode == MICROGRAVITY:
+        fs[FS.COAST_T] = collective
     attitude_step(fp, fs, sp_roll, sp_pitch, 0.0, rpy, m[M_GYRO:M_GYRO + 3], torque)
     level = _allocate(fp, fs, icmd, idq, collective, torque, ratio, mode, cmd, rest)
     return mode, False, mode == BRAKING, level
 
 
 @njit(cache=True, error_model="numpy")
-def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
+def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio, t):
     """FlightComputer._collective: total thrust (N, up) and roll, pitch setpoints (rad)."""
     mass = fp[FP.MASS]
     weight = mass * G0
@@ -305,7 +308,11 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio):
                                     0.5 * density * fp[FP.W_CDA] / mass, (-zn * up_f, -ze * up_f))
     if boost or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
-        return t_full, roll, pitch
+        thrust = t_full
+        if mode == BRAKING:   # from the coast's thrust, on a smoothstep (mission.brake_ramp)
+            c0 = fs[FS.COAST_T]
+            thrust = c0 + (t_full - c0) * brake_ramp(t - fs[FS.ENTERED])
+        return thrust, roll, pitch
     acc_up = altitude_hold(fp, fs, HOVER_ALTITUDE_M if mode == ASCENT else fp[FP.PARK], alt, climb)
     tilt = math.cos(rpy[0]) * math.cos(rpy[1])
     roll, pitch = tilt_for_acceleration(an, ae, rpy[2], G0 + acc_up)

@@ -75,7 +75,7 @@ FS = _layout("FS", [
     ("CMP_HAS_PREV", 1), ("CMP_PREV", 4), ("CMP_RATE", 4), ("CMP_DIR", 4),
     ("W_FX", 1), ("W_FY", 1), ("W_N", 1), ("W_E", 1), ("W_SAMPLES", 1), ("W_SUM", 2), ("W_AVERAGED", 1),
     # the hover before the boost (FlightComputer.boosting, hover_ticks)
-    ("BOOSTING", 1), ("HOVER_TICKS", 1),
+    ("BOOSTING", 1), ("HOVER_TICKS", 1), ("COAST_T", 1),
     ("E_X", 3), ("E_P", 9),
     ("BIAS_N", 1), ("BIAS_SUM", 3), ("PBIAS_N", 1), ("PBIAS_SUM", 3),
     ("LAST_CMD", 4), ("FC_FLAG", 4),

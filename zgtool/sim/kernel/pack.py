@@ -114,7 +114,7 @@ def flight_state(prep) -> np.ndarray:
     for i, row in enumerate(fc.model_estimator.P):
         fs[FS.E_P + 3 * i:FS.E_P + 3 * i + 3] = row
     fs[FS.LAST_CMD:FS.LAST_CMD + 4] = fc.last_commands
-    fs[[FS.BOOSTING, FS.HOVER_TICKS]] = (fc.boosting, fc.hover_ticks)
+    fs[[FS.BOOSTING, FS.HOVER_TICKS, FS.COAST_T]] = (fc.boosting, fc.hover_ticks, fc.coast_collective_n)
     fs[[FS.W_SUM, FS.W_SUM + 1, FS.W_AVERAGED]] = (*fc.wind.sum_ne, fc.wind.averaged)
     return fs
 

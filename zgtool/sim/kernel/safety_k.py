@@ -12,7 +12,7 @@ from numba import njit
 from zgtool.constants import G0
 from zgtool.dynamics.plant import ROTOR_SIGNS, _lookup_k, _LAYOUT, air_density_k
 from zgtool.flight import mission
-from zgtool.flight.mission import BRAKE_MARGIN_M, BRAKE_THRUST_FRACTION, SETTLE_TIME_S
+from zgtool.flight.mission import BRAKE_MARGIN_M, BRAKE_RAMP_S, BRAKE_THRUST_FRACTION, SETTLE_TIME_S
 from zgtool.models.servo import _lag_step_k, _play_step_k
 from zgtool.modes import MissionMode
 from zgtool.safety.geofence import classify
@@ -65,7 +65,7 @@ def _must_brake(fp, alt, climb, density):
     ratio = density / fp[FP.STAND_RHO]
     decel = BRAKE_THRUST_FRACTION * fp[FP.MAX_TOTAL_T] * ratio / fp[FP.MASS] - G0
     k = 0.5 * density * fp[FP.BRAKE_AREA] / fp[FP.MASS]
-    dist = stopping_distance(-climb, decel, k) + (-climb) * fp[FP.PLAN_TAU] + BRAKE_MARGIN_M
+    dist = stopping_distance(-climb, decel, k) + (-climb) * (fp[FP.PLAN_TAU] + 0.5 * BRAKE_RAMP_S) + BRAKE_MARGIN_M
     return alt - dist <= fp[FP.PARK]
 
 
