@@ -326,3 +326,18 @@ def test_monte_carlo_workers_die_with_their_parent():
         for w in workers:
             if _alive(w):
                 os.kill(w, signal.SIGKILL)
+
+
+def test_the_thrust_monitor_names_no_second_rotor_after_a_caught_fault(reference_vehicle):
+    # Faulted Monte Carlo seed 1, run 101: rotor 1's servo sticks at 26.2 s, in the braking, and
+    # the servo detector catches it 0.11 s later. The plant's thrust curve is 5 % off the stand's
+    # (the dispersion), and while the vehicle fought the stuck rotor the thrust monitor, whose model
+    # is four healthy rotors, read that error as rotor 3's torque and flagged it; it now stands down
+    # once a fault is flagged.
+    from zgtool.sim.montecarlo import load_dispersions, run_chunk
+    from zgtool.tuning.defaults import resolve_gains
+
+    (row,) = run_chunk(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(), load_dispersions(), 1,
+                       [101], True)
+    assert row["fault"].startswith("1:stuck@26.2") and 26.2 < row["detected_s"] < 26.4
+    assert row["false_alarms"] == 0

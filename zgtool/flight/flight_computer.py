@@ -274,8 +274,12 @@ class FlightComputer:
                     self.faults_detected.append((i + 1, t))
                     self.mission.abort(t, f"servo fault on rotor {i + 1}")
             self.servo_flags = flags
-        if self.thrust_monitor is not None and self.mission.mode in FLYING and alt > ESTIMATOR_CLEAR_M:
-            # (clear of the ground: its reaction is a force the monitor's model does not have)
+        if (self.thrust_monitor is not None and not self.faults_detected and self.mission.mode in FLYING
+                and alt > ESTIMATOR_CLEAR_M):
+            # (clear of the ground: its reaction is a force the monitor's model does not have; and
+            # only until a first fault is flagged: its model is four healthy rotors, and on a vehicle
+            # fighting a stuck or runaway one a 5 % thrust-curve error read as a second rotor's
+            # torque, 12 false alarms in 1,800 faulted runs, all after the real fault was caught)
             # the vehicle file's drag, not the model estimator's: that one learns a lost rotor's
             # thrust as drag within a fraction of a second and would hide the loss from the monitor
             rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))

@@ -182,8 +182,8 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
         for i in range(4):
             fs[FS.FC_FLAG + i] = flags[i]
     mode = int(fs[FS.MODE])
-    if fp[FP.M_ON] != 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING or mode == HOLD
-                               or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
+    if fp[FP.M_ON] != 0.0 and fs[FS.N_FAULTS] == 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING
+                                                          or mode == HOLD or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
         rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
                                     m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, fs, m, density))
         if rotor != 0:
