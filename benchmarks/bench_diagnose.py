@@ -1,4 +1,4 @@
-"""Benchmark of `zgtool diagnose`: run time on a 30 s, 250 Hz flight; calibration of the detection
+"""Benchmark of `zgtool diagnose`: run time on the reference mission's flight (40.7 s at 250 Hz); calibration of the detection
 threshold on flights with no hidden effect; accuracy on flights with each effect switched on.
 
     python benchmarks/bench_diagnose.py [--seeds N]
