@@ -82,6 +82,9 @@ def simulate_command(
     from zgtool.tuning.defaults import resolve_gains
     from zgtool.sim.simulator import SimConfig
 
+    if budget and monte_carlo and random_faults:
+        raise ZgtoolError("--budget with --monte-carlo explains a nominal campaign's misses: "
+                          "drop --random-faults (a faulted run misses by its fault)")
     veh = load_vehicle_opt(vehicle)
     out = out or _default_out()
     names = ("replay.json", "replay.png") if replay else _written(MONTE_CARLO_FILES if monte_carlo else RUN_FILES,
@@ -100,9 +103,6 @@ def simulate_command(
     if budget and not monte_carlo:
         return _budget(veh, gain_set, config, seed, json)
     if monte_carlo:
-        if budget and random_faults:
-            raise ZgtoolError("--budget with --monte-carlo explains a nominal campaign's misses: "
-                              "drop --random-faults (a faulted run misses by its fault)")
         return _monte_carlo(veh, gain_set, config, monte_carlo, seed, dispersions, random_faults, out, json, yes,
                             overwrite, not no_figures, engine=engine, scheduler=scheduler, explain=budget)
     _single(veh, gain_set, config, seed, out, json, overwrite, not no_figures)

@@ -41,7 +41,12 @@ def window_edge_mps(vehicle) -> float:
 
 def cone_room_m(fence, altitude_m: float) -> float:
     """The nominal cone's radius at an altitude less CONE_MARGIN_M (m)."""
-    return fence.cone_base_radius_m + fence.cone_slope * altitude_m - CONE_MARGIN_M
+    return cone_room_at_m(fence.cone_base_radius_m, fence.cone_slope, altitude_m)
+
+
+def cone_room_at_m(base_radius_m: float, slope: float, altitude_m: float) -> float:
+    """cone_room_m from the cone's numbers (the compiled flight computer holds them, not a fence)."""
+    return base_radius_m + slope * altitude_m - CONE_MARGIN_M
 
 
 def drift_room_m(vehicle, fence) -> float:

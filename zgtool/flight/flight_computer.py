@@ -298,9 +298,11 @@ class FlightComputer:
         """Wind (N, E) the critical test carries the unpowered fall in, and the coast's tilt turns
         against: the estimate once it has filtered WIND_SETTLE_S (calm before), not shrunk as the
         drift's is (drift_fraction): the fall takes 5-9 s, so even 0.3 m/s is 2-3 m of the fence."""
-        if self.wind.samples * self.dt < WIND_SETTLE_S:
-            return 0.0, 0.0
-        return self.wind.wind_ne
+        return self.wind.wind_ne if self._wind_settled() else (0.0, 0.0)
+
+    def _wind_settled(self) -> bool:
+        """Has the wind estimate filtered WIND_SETTLE_S (its time constant)?"""
+        return self.wind.samples * self.dt >= WIND_SETTLE_S
 
     def _collective(self, mode, m, rpy, alt, climb, density, ratio, t):
         """Total thrust (N, up) and roll/pitch setpoints for the mode."""
@@ -315,8 +317,6 @@ class FlightComputer:
             # level until the loop engages: tilted while the boost's thrust decays, the coast's
             # tilt pushed 0.1 m/s off the drift in 2 m/s of wind
             return thrust, coast_tilt(*self._air_velocity(m), rpy[2]) if self.zero_g.engaged else (0.0, 0.0)
-        base = self._hover_base_ne() if mode == MissionMode.ASCENT else (0.0, 0.0)
-        an, ae = lateral_acceleration(base, m.pos[:2], m.vel[:2])
         boost = mode == MissionMode.ASCENT and self.boosting
         vt = self._drift_velocity(m.pos, alt, climb, density) if boost else (0.0, 0.0)
         if vt != (0.0, 0.0):
@@ -324,6 +324,9 @@ class FlightComputer:
             zn, ze, _ = body_z_ned(*m.q)    # the thrust's lateral acceleration: -z_b up_f
             an, ae = drift_acceleration(m.vel[:2], vt, self.wind.wind_ne, 0.5 * density * self.wind.cda / self.mass,
                                         (-zn * up_f, -ze * up_f))
+        else:   # hold the hover's base (the launch point once the ascent is over)
+            base = self._hover_base_ne() if mode == MissionMode.ASCENT else (0.0, 0.0)
+            an, ae = lateral_acceleration(base, m.pos[:2], m.vel[:2])
         if boost or mode == MissionMode.BRAKING:
             thrust = t_full
             if mode == MissionMode.BRAKING:   # from the coast's thrust, on a smoothstep (brake_ramp)
@@ -404,15 +407,13 @@ class FlightComputer:
         wn, we = self.wind.mean_ne
         speed = math.hypot(wn, we)
         spread = mean_wind_sigma(TURBULENCE_SIGMA_MPS, TURBULENCE_CORRELATION_S, self.wind.averaged * self.dt)
-        fraction = drift_fraction(speed, spread)
-        if self.wind.samples * self.dt < WIND_SETTLE_S:
-            fraction = 0.0
+        fraction = drift_fraction(speed, spread) if self._wind_settled() else 0.0
         return fraction, wn, we, speed
 
     def _hover_base_ne(self) -> tuple[float, float]:
         """Where the hover holds (N, E, m): upwind of the launch point by HOVER_UPWIND_SHARE of the
         drift's share of the nominal cone's room at the hover altitude, so that the drift that
-        follows has that much more of the cone (at 2 m/s of wind, 0.7 m: +0.09 m/s of its cap)."""
+        follows has that much more of the cone (at 2 m/s of wind, 0.97 m: +0.12 m/s of its cap)."""
         fraction, wn, we, speed = self._drift_share()
         if fraction <= 0.0:
             return 0.0, 0.0

@@ -97,8 +97,8 @@ def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generat
     two are drawn after everything else, so the other draws of a run are those of a file without
     them."""
     af, servo = vehicle.airframe, vehicle.servo
-    def rel(sigma):  # truncated at 3 sigma so no draw is unphysical
-        return 1.0 + sigma * float(np.clip(rng.standard_normal(), -3, 3))
+    def rel(sigma):
+        return 1.0 + sigma * _truncated_normal(rng)
     cd_scale = rel(disp.drag_coefficient_rel_sigma)
     build = dataclasses.replace(
         vehicle, airframe=dataclasses.replace(af, mass_kg=af.mass_kg * rel(disp.mass_rel_sigma)),
@@ -115,19 +115,23 @@ def draw_run(vehicle, disp: Dispersions, base: SimConfig, rng: np.random.Generat
     cfg = dataclasses.replace(base, wind_ned_mps=(speed * math.cos(heading), speed * math.sin(heading), 0.0),
                               gust_sigma_mps=disp.gust_sigma_mps, gust_correlation_s=disp.gust_correlation_s,
                               faults=faults)
-    return build, _truth_errors(truth, disp, rel, rng), cfg
+    return build, _truth_errors(truth, disp, rng), cfg
 
 
-def _truth_errors(truth, disp: Dispersions, rel, rng: np.random.Generator):
+def _truncated_normal(rng: np.random.Generator) -> float:
+    """A standard normal draw truncated at 3 sigma, so no dispersed value is unphysical."""
+    return float(np.clip(rng.standard_normal(), -3, 3))
+
+
+def _truth_errors(truth, disp: Dispersions, rng: np.random.Generator):
     """The plant's thrust-curve scale and accelerometer offset (draw_run's last draws)."""
     if disp.thrust_curve_rel_sigma > 0.0:
         curve = truth.thrust_curve
-        scale = rel(disp.thrust_curve_rel_sigma)
+        scale = 1.0 + disp.thrust_curve_rel_sigma * _truncated_normal(rng)
         truth = dataclasses.replace(truth, thrust_curve=dataclasses.replace(
             curve, stand_air_density_kg_m3=curve.stand_air_density_kg_m3 / scale))
     if disp.accel_bias_sigma_mps2 > 0.0:
-        bias = {f"bias_{a}_mps2": disp.accel_bias_sigma_mps2 * float(np.clip(rng.standard_normal(), -3, 3))
-                for a in "xyz"}
+        bias = {f"bias_{a}_mps2": disp.accel_bias_sigma_mps2 * _truncated_normal(rng) for a in "xyz"}
         truth = dataclasses.replace(truth, effects={**truth.effects, "accel_bias": bias})
     return truth
 

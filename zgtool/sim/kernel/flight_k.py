@@ -14,7 +14,7 @@ from zgtool.dynamics import quaternion
 from zgtool.dynamics.plant import _LAYOUT, _lookup_k, _rotation_k, air_density_k
 from zgtool.flight import drift_plan, estimator, mission
 from zgtool.flight.estimator import TURBULENCE_CORRELATION_S, TURBULENCE_SIGMA_MPS
-from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, CONE_MARGIN_M, HOVER_UPWIND_SHARE
+from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, HOVER_UPWIND_SHARE
 from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M,
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
@@ -38,6 +38,7 @@ _P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOU
 COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
 time_to_window_end_s = njit(cache=True, error_model="numpy")(drift_plan.time_to_window_end_s)
+cone_room_at_m = njit(cache=True, error_model="numpy")(drift_plan.cone_room_at_m)
 drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
 brake_ramp = njit(cache=True, error_model="numpy")(mission.brake_ramp)
 mean_wind_sigma = njit(cache=True, error_model="numpy")(estimator.mean_wind_sigma)
@@ -45,9 +46,15 @@ body_z_ned = njit(cache=True, error_model="numpy")(quaternion.body_z_ned)
 
 
 @njit(cache=True, error_model="numpy")
+def _wind_settled(fp, fs):
+    """FlightComputer._wind_settled: has the wind estimate filtered WIND_SETTLE_S?"""
+    return fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S
+
+
+@njit(cache=True, error_model="numpy")
 def _fence_wind(fp, fs):
     """FlightComputer._fence_wind: the wind estimate once it has filtered WIND_SETTLE_S."""
-    if fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S:
+    if _wind_settled(fp, fs):
         return fs[FS.W_N], fs[FS.W_E]
     return 0.0, 0.0
 
@@ -109,9 +116,7 @@ def _drift_share(fp, fs):
     wn, we = _hover_mean_wind(fs)
     speed = math.hypot(wn, we)
     spread = mean_wind_sigma(TURBULENCE_SIGMA_MPS, TURBULENCE_CORRELATION_S, fs[FS.W_AVERAGED] * fp[FP.DT])
-    fraction = drift_fraction(speed, spread)
-    if fs[FS.W_SAMPLES] * fp[FP.DT] < WIND_SETTLE_S:
-        fraction = 0.0
+    fraction = drift_fraction(speed, spread) if _wind_settled(fp, fs) else 0.0
     return fraction, wn, we, speed
 
 
@@ -122,7 +127,7 @@ def _hover_base_ne(fp, fs):
     fraction, wn, we, speed = _drift_share(fp, fs)
     if fraction <= 0.0:
         return 0.0, 0.0
-    back = (fp[FP.G_CONE0] + fp[FP.G_SLOPE] * HOVER_ALTITUDE_M - CONE_MARGIN_M) * HOVER_UPWIND_SHARE * fraction / speed
+    back = cone_room_at_m(fp[FP.G_CONE0], fp[FP.G_SLOPE], HOVER_ALTITUDE_M) * HOVER_UPWIND_SHARE * fraction / speed
     return -wn * back, -we * back
 
 
@@ -144,7 +149,7 @@ def _drift_leaves_cone(fp, m, alt, climb):
     """FlightComputer._drift_leaves_cone: would the drift leave the cone (ahead, or past the window)?"""
     t_r = BRAKE_RESPONSE_S
     ahead = alt + climb * t_r - 0.5 * G0 * t_r * t_r
-    room = fp[FP.G_CONE0] + fp[FP.G_SLOPE] * ahead - CONE_MARGIN_M   # cone_room_m
+    room = cone_room_at_m(fp[FP.G_CONE0], fp[FP.G_SLOPE], ahead)
     if math.hypot(m[M_POS] + m[M_VEL] * t_r, m[M_POS + 1] + m[M_VEL + 1] * t_r) > room:
         return True
     if climb >= -fp[FP.WINDOW_EDGE]:
@@ -298,14 +303,15 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio, t):
         un, ue, ud = _air_velocity(fp, fs, m)
         roll, pitch = coast_tilt(un, ue, ud, rpy[2])
         return collective, roll, pitch
-    bn, be = _hover_base_ne(fp, fs) if mode == ASCENT else (0.0, 0.0)
-    an, ae = lateral_acceleration((bn, be), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
     boost = mode == ASCENT and fs[FS.BOOSTING] != 0.0
     vn, ve = _drift_velocity(fp, fs, m, alt, climb, density) if boost else (0.0, 0.0)
     if vn != 0.0 or ve != 0.0:
         zn, ze, _ = body_z_ned(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3])
         an, ae = drift_acceleration((m[M_VEL], m[M_VEL + 1]), (vn, ve), (fs[FS.W_N], fs[FS.W_E]),
                                     0.5 * density * fp[FP.W_CDA] / mass, (-zn * up_f, -ze * up_f))
+    else:
+        bn, be = _hover_base_ne(fp, fs) if mode == ASCENT else (0.0, 0.0)
+        an, ae = lateral_acceleration((bn, be), (m[M_POS], m[M_POS + 1]), (m[M_VEL], m[M_VEL + 1]))
     if boost or mode == BRAKING:
         roll, pitch = tilt_for_acceleration(an, ae, rpy[2], up_f)
         thrust = t_full
