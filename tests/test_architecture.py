@@ -18,7 +18,7 @@ GOLDEN = Path(__file__).parent / "data" / "golden" / "reference_summary.json"
 
 #: The floors, bottom first (ARCHITECTURE.md). A module may import its own floor or below.
 FLOORS = [
-    {"constants", "errors", "version", "atmosphere", "modes", "borrowed"},
+    {"constants", "errors", "version", "atmosphere", "modes", "jit"},
     {"io", "models", "figures"},
     {"sysid", "sizing"},
     {"vehicle"},

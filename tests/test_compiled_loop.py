@@ -118,3 +118,63 @@ def test_the_compiled_engine_is_the_default_and_engines_are_checked(reference_ve
     import inspect
 
     assert inspect.signature(simulate_mission).parameters["engine"].default == "compiled"
+
+
+
+def _step_kernel_sources():
+    """(file, function) of every function decorated ``@step_kernel`` in zgtool."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "zgtool"
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef) and any(
+                    isinstance(d, ast.Name) and d.id == "step_kernel" for d in node.decorator_list):
+                yield path.name, node
+
+
+def test_no_step_kernel_returns_one_of_its_arrays():
+    # zgtool.jit's rule: compiled without numba's runtime, a step kernel that returned an array
+    # would hand a counting caller a reference it never took (the caller frees the array once too
+    # often). A step kernel allocates nothing, so the only arrays it could return are its
+    # arguments or views of them: no return may name an array argument or slice one.
+    import ast
+
+    found, offending = 0, []
+    for name, fn in _step_kernel_sources():
+        found += 1
+        # the arguments it indexes are its arrays
+        params = {a.arg for a in fn.args.args} & {n.value.id for n in ast.walk(fn) if isinstance(n, ast.Subscript)
+                                                  and isinstance(n.value, ast.Name)}
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Return) and node.value is not None:
+                values = node.value.elts if isinstance(node.value, ast.Tuple) else [node.value]
+                for v in values:
+                    if (isinstance(v, ast.Name) and v.id in params) or (
+                            isinstance(v, ast.Subscript) and isinstance(v.slice, ast.Slice)):
+                        offending.append(f"{name}:{fn.name} line {node.lineno}")
+    assert found > 40   # the loop, the flight computer, the plant
+    assert offending == []
+
+
+def test_no_compiled_step_kernel_returns_an_array(reference_vehicle):
+    # The same rule on the types numba inferred, for every step kernel compiled in this process
+    # (a fresh checkout compiles them all on its first mission; from numba's cache only the
+    # loop's entry is loaded, and the check has nothing to see).
+    import gc
+
+    from numba.core import types
+    from numba.core.registry import CPUDispatcher
+
+    simulate_mission(reference_vehicle, resolve_gains(reference_vehicle), SimConfig(max_time_s=2.0))
+
+    def holds_array(t) -> bool:
+        if isinstance(t, types.Array):
+            return True
+        return isinstance(t, types.BaseTuple) and any(holds_array(e) for e in t.types)
+
+    kernels = [d for d in gc.get_objects() if isinstance(d, CPUDispatcher) and d.targetoptions.get("_nrt") is False]
+    returning = [(d.py_func.__qualname__, str(c.signature.return_type)) for d in kernels
+                 for c in d.overloads.values() if holds_array(c.signature.return_type)]
+    assert returning == []

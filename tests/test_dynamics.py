@@ -141,22 +141,30 @@ def test_compiled_steppers_match_the_reference_tableaux(plant, name):
     np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-9)
 
 
-def test_a_borrowed_view_is_the_array_itself():
-    # zgtool.borrowed: the compiled loops' owner-less views must read and write the caller's
-    # memory, with its shape and strides (also of a strided slice), and leave it alive after.
+def test_a_step_kernel_writes_through_to_its_callers_arrays():
+    # zgtool.jit: a step kernel counts no references; called from a counting function, on views of
+    # that function's own array (a strided slice too), it must write the caller's memory, and the
+    # caller's array must stay alive and whole after many calls.
     from numba import njit
 
-    from zgtool.borrowed import borrowed
+    from zgtool.jit import step_kernel
 
-    @njit
-    def scale_in_place(a, k):
-        v = borrowed(a)
+    @step_kernel
+    def scale_in_place(v, k):
         for i in range(v.shape[0]):
             for j in range(v.shape[1]):
                 v[i, j] *= k
         return v.shape[0] * 1000 + v.strides[1]
 
+    @njit
+    def caller(a, k, times):
+        out = 0
+        for _ in range(times):
+            out = scale_in_place(a[:, ::2], k)
+        return out
+
     a = np.arange(12.0).reshape(3, 4)
-    col = a[:, ::2]
-    assert scale_in_place(col, 2.0) == 3 * 1000 + 16
+    assert caller(a, 2.0, 1) == 3 * 1000 + 16
+    np.testing.assert_array_equal(a, [[0, 1, 4, 3], [8, 5, 12, 7], [16, 9, 20, 11]])
+    assert caller(a, 1.0, 100_000) == 3016
     np.testing.assert_array_equal(a, [[0, 1, 4, 3], [8, 5, 12, 7], [16, 9, 20, 11]])

@@ -28,7 +28,7 @@ def _feed(vehicle, servo_us, gyro_fn, loss_rotor=None, ticks=200):
     accel_z = -sum(thrusts) / af.mass_kg
     flagged = None
     for k in range(ticks):
-        out = mon.step(60.0, servo_us, accel_z, gyro_fn(k * DT, thrusts), 0.0)
+        out = mon.step(ratio, servo_us, accel_z, gyro_fn(k * DT, thrusts), 0.0)
         flagged = flagged or out
     return flagged, mon
 

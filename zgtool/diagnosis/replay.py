@@ -341,9 +341,9 @@ def _replay_loads_k(x, t, cd, pv, tt, qt, mom, wind):
         row[:] = x[k]
         row[17] = e
         u[12] = cd[k]
-        power = _forces_k(row, u, pv, tt, qt, r, fm, thrusts, torques)
+        density = air_density_k(-row[2])
+        power = _forces_k(row, u, pv, tt, qt, density, r, fm, thrusts, torques)
         if mom[0] > 0.0:
-            density = air_density_k(-row[2])
             climb = r[2] * wind[0] + r[5] * wind[1] + r[8] * wind[2] - row[5]   # -(w - wind_z), body axes
             for i in range(4):
                 d_t = momentum_thrust(thrusts[i], climb, density, mom[1], mom[2], mom[0]) - thrusts[i]

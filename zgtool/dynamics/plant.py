@@ -35,9 +35,9 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from zgtool.atmosphere import isa_density, isa_formula
-from zgtool.borrowed import borrowed
+from zgtool.atmosphere import NEAR_STEP_M, isa_density, isa_density_near, isa_formula
 from zgtool.constants import G0
+from zgtool.jit import step_kernel
 
 N_STATE = 18
 N_INPUT = 16
@@ -129,7 +129,17 @@ _P_DROOP, _P_GK, _P_GC = (_LAYOUT[k] for k in ("droop_per_j", "ground_k_n_per_m"
 
 
 #: The ISA law (zgtool.atmosphere.isa_formula) compiled for the kernels.
-air_density_k = njit(cache=True, error_model="numpy")(isa_formula)
+air_density_k = step_kernel(isa_formula)
+_density_near_k = step_kernel(isa_density_near)
+
+
+@step_kernel
+def _stage_density_k(density, altitude_m, stage_altitude_m):
+    """The ISA density at a Runge-Kutta stage from the step's (zgtool.atmosphere.isa_density_near;
+    the law itself if the stage is over NEAR_STEP_M away)."""
+    if abs(stage_altitude_m - altitude_m) > NEAR_STEP_M:
+        return air_density_k(stage_altitude_m)
+    return _density_near_k(density, altitude_m, stage_altitude_m)
 
 
 def air_density(altitude_m: float) -> float:
@@ -137,7 +147,7 @@ def air_density(altitude_m: float) -> float:
     return isa_density(altitude_m)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _lookup_k(table, lo, step, position):
     last = table.shape[0] - 1
     s = (position - lo) / step
@@ -156,7 +166,7 @@ def curve_lookup(p: PlantParams, position_us: float) -> tuple[float, float]:
     return _lookup_k(tt, pv[_P_LO], pv[_P_STEP], position_us), _lookup_k(qt, pv[_P_LO], pv[_P_STEP], position_us)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _rotation_k(qw, qx, qy, qz, r):
     # body -> NED rotation matrix, row-major (zgtool.dynamics.quaternion.rotation_matrix)
     r[0] = 1 - 2 * (qy * qy + qz * qz)
@@ -170,7 +180,7 @@ def _rotation_k(qw, qx, qy, qz, r):
     r[8] = 1 - 2 * (qx * qx + qy * qy)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _rotor_loads_k(x, u, pv, tt, qt, density, climb_mps, height_m, thrusts, torques):
     """Thrust (N, along body -z) and reaction-torque magnitude (N m) per rotor; returns power (W)."""
     ratio = density / pv[_P_RHO_STAND]
@@ -203,12 +213,13 @@ def _rotor_loads_k(x, u, pv, tt, qt, density, climb_mps, height_m, thrusts, torq
     return power
 
 
-@njit(cache=True, error_model="numpy")
-def _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques):
-    """Fill fm = (fx, fy, fz, mx, my, mz): non-gravitational body force and moment; returns power."""
+@step_kernel
+def _forces_k(x, u, pv, tt, qt, density, r, fm, thrusts, torques):
+    """Fill fm = (fx, fy, fz, mx, my, mz): non-gravitational body force and moment; returns power.
+    ``density``: the air density at x's altitude, air_density_k(-x[2]), from the caller (the closed
+    loop's step has it once for the specific force and the first Runge-Kutta stage)."""
     _rotation_k(x[6], x[7], x[8], x[9], r)
     altitude = -x[2]
-    density = air_density_k(altitude)
     # wind into body axes (R^T w)
     wbx = r[0] * u[13] + r[3] * u[14] + r[6] * u[15]
     wby = r[1] * u[13] + r[4] * u[14] + r[7] * u[15]
@@ -252,13 +263,15 @@ STEP_WORK_ROWS = 9
 
 @njit(cache=True, error_model="numpy")
 def _derivative_k(x, u, pv, tt, qt, out):
-    _derivative_into_k(x, u, pv, tt, qt, out, np.empty(9), np.empty(6), np.empty(4), np.empty(4))
+    _derivative_into_k(x, u, pv, tt, qt, air_density_k(-x[2]), out, np.empty(9), np.empty(6), np.empty(4),
+                       np.empty(4))
 
 
-@njit(cache=True, error_model="numpy")
-def _derivative_into_k(x, u, pv, tt, qt, out, r, fm, thrusts, torques):
-    """dx/dt into out, with the caller's scratch arrays (no allocation in the compiled loop)."""
-    power = _forces_k(x, u, pv, tt, qt, r, fm, thrusts, torques)
+@step_kernel
+def _derivative_into_k(x, u, pv, tt, qt, density, out, r, fm, thrusts, torques):
+    """dx/dt into out, with the caller's scratch arrays (no allocation in the compiled loop) and
+    the air density at x's altitude."""
+    power = _forces_k(x, u, pv, tt, qt, density, r, fm, thrusts, torques)
     bu, bv, bw = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     pr, qr, rr = x[10], x[11], x[12]
@@ -286,32 +299,29 @@ def _derivative_into_k(x, u, pv, tt, qt, out, r, fm, thrusts, torques):
 @njit(cache=True, error_model="numpy")
 def rk4_steps(x, u, pv, tt, qt, h, n):
     """n classic RK4 steps of size h (tableau as zgtool.dynamics.integrators.rk4_step)."""
-    return rk4_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)))
-
-
-@njit(cache=True, error_model="numpy")
-def rk4_steps_into(x, u, pv, tt, qt, h, n, work):
-    """rk4_steps with the caller's work array (STEP_WORK_ROWS x N_STATE): the compiled loop's form.
-    Its arguments are borrowed (zgtool.borrowed: no reference counting down the derivative's calls)."""
-    _steps_rk4(borrowed(x), borrowed(u), borrowed(pv), borrowed(tt), borrowed(qt), h, n, borrowed(work))
+    rk4_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)), air_density_k(-x[2]))
     return x
 
 
-@njit(cache=True, error_model="numpy")
-def _steps_rk4(x, u, pv, tt, qt, h, n, work):
+@step_kernel
+def rk4_steps_into(x, u, pv, tt, qt, h, n, work, density):
+    """rk4_steps with the caller's work array (STEP_WORK_ROWS x N_STATE) and the air density at
+    x's altitude: the compiled loop's form (a step kernel, zgtool.jit). The stages' densities are
+    stepped from it (_stage_density_k: the ISA law to rounding)."""
     k1, k2, k3, k4, xt = work[0], work[1], work[2], work[3], work[4]
     r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
-    for _ in range(n):
-        _derivative_into_k(x, u, pv, tt, qt, k1, r, fm, thrusts, torques)
+    for i in range(n):
+        rho = density if i == 0 else air_density_k(-x[2])
+        _derivative_into_k(x, u, pv, tt, qt, rho, k1, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k1[j]
-        _derivative_into_k(xt, u, pv, tt, qt, k2, r, fm, thrusts, torques)
+        _derivative_into_k(xt, u, pv, tt, qt, _stage_density_k(rho, -x[2], -xt[2]), k2, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k2[j]
-        _derivative_into_k(xt, u, pv, tt, qt, k3, r, fm, thrusts, torques)
+        _derivative_into_k(xt, u, pv, tt, qt, _stage_density_k(rho, -x[2], -xt[2]), k3, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + h * k3[j]
-        _derivative_into_k(xt, u, pv, tt, qt, k4, r, fm, thrusts, torques)
+        _derivative_into_k(xt, u, pv, tt, qt, _stage_density_k(rho, -x[2], -xt[2]), k4, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -319,28 +329,25 @@ def _steps_rk4(x, u, pv, tt, qt, h, n, work):
 @njit(cache=True, error_model="numpy")
 def bs3_steps(x, u, pv, tt, qt, h, n):
     """n Bogacki-Shampine 3 steps (tableau as zgtool.dynamics.integrators.bs3_step)."""
-    return bs3_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)))
-
-
-@njit(cache=True, error_model="numpy")
-def bs3_steps_into(x, u, pv, tt, qt, h, n, work):
-    """bs3_steps with the caller's work array (STEP_WORK_ROWS x N_STATE), arguments borrowed."""
-    _steps_bs3(borrowed(x), borrowed(u), borrowed(pv), borrowed(tt), borrowed(qt), h, n, borrowed(work))
+    bs3_steps_into(x, u, pv, tt, qt, h, n, np.empty((STEP_WORK_ROWS, N_STATE)), air_density_k(-x[2]))
     return x
 
 
-@njit(cache=True, error_model="numpy")
-def _steps_bs3(x, u, pv, tt, qt, h, n, work):
+@step_kernel
+def bs3_steps_into(x, u, pv, tt, qt, h, n, work, density):
+    """bs3_steps with the caller's work array (STEP_WORK_ROWS x N_STATE) and the air density at
+    x's altitude (a step kernel; the stages' densities as in rk4_steps_into)."""
     k1, k2, k3, xt = work[0], work[1], work[2], work[4]
     r, fm, thrusts, torques = work[5], work[6], work[7], work[8]
-    for _ in range(n):
-        _derivative_into_k(x, u, pv, tt, qt, k1, r, fm, thrusts, torques)
+    for i in range(n):
+        rho = density if i == 0 else air_density_k(-x[2])
+        _derivative_into_k(x, u, pv, tt, qt, rho, k1, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.5 * h * k1[j]
-        _derivative_into_k(xt, u, pv, tt, qt, k2, r, fm, thrusts, torques)
+        _derivative_into_k(xt, u, pv, tt, qt, _stage_density_k(rho, -x[2], -xt[2]), k2, r, fm, thrusts, torques)
         for j in range(N_STATE):
             xt[j] = x[j] + 0.75 * h * k2[j]
-        _derivative_into_k(xt, u, pv, tt, qt, k3, r, fm, thrusts, torques)
+        _derivative_into_k(xt, u, pv, tt, qt, _stage_density_k(rho, -x[2], -xt[2]), k3, r, fm, thrusts, torques)
         for j in range(N_STATE):
             x[j] += h * (2.0 / 9.0 * k1[j] + 1.0 / 3.0 * k2[j] + 4.0 / 9.0 * k3[j])
 
@@ -357,7 +364,7 @@ def forces_moments(t, x, u, p: PlantParams):
     pv, tt, qt = p.packed
     xa, ua = _arrays(x, u)
     r, fm, thrusts, torques = np.empty(9), np.empty(6), np.empty(4), np.empty(4)
-    power = _forces_k(xa, ua, pv, tt, qt, r, fm, thrusts, torques)
+    power = _forces_k(xa, ua, pv, tt, qt, air_density_k(-xa[2]), r, fm, thrusts, torques)
     return (fm[0], fm[1], fm[2]), (fm[3], fm[4], fm[5]), tuple(r), list(thrusts), power
 
 

@@ -233,7 +233,7 @@ class FlightComputer:
         alt, climb = -m.pos[2], -m.vel[2]
         density = air_density(alt)
         ratio = density / self.vehicle.thrust_curve.stand_air_density_kg_m3
-        self._monitor(t, m, alt, density)
+        self._monitor(t, m, alt, density, ratio)
         hovering = self.mission.mode == MissionMode.ASCENT and not self.boosting and alt > ESTIMATOR_CLEAR_M
         if (hovering or self.mission.mode == MissionMode.MICROGRAVITY) and m.payload_accel is not None:
             # the wind is estimated in the hover and the coast, not in the boost: there the 40 m/s
@@ -263,7 +263,7 @@ class FlightComputer:
         torque = self.attitude.step((sp_rp[0], sp_rp[1], self.yaw_sp), rpy, m.gyro)
         return self._allocate(collective, torque, ratio, mode)
 
-    def _monitor(self, t: float, m: Measurements, alt: float, density: float) -> None:
+    def _monitor(self, t: float, m: Measurements, alt: float, density: float, ratio: float) -> None:
         if self.mission.mode == MissionMode.TERMINATE:
             return
         if self.detector is not None:
@@ -282,7 +282,7 @@ class FlightComputer:
             # torque, 12 false alarms in 1,800 faulted runs, all after the real fault was caught)
             # the vehicle file's drag, not the model estimator's: that one learns a lost rotor's
             # thrust as drag within a fraction of a second and would hide the loss from the monitor
-            rotor = self.thrust_monitor.step(alt, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))
+            rotor = self.thrust_monitor.step(ratio, m.servo_pos_us, m.accel[2], m.gyro, self._coast_drag_n(m, density))
             if rotor is not None:
                 self.faults_detected.append((rotor, t))
                 self.mission.abort(t, f"thrust fault on rotor {rotor}")

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from zgtool.dynamics.plant import ROTOR_SIGNS, air_density, curve_lookup
+from zgtool.dynamics.plant import ROTOR_SIGNS, curve_lookup
 
 
 class ThrustMonitor:
@@ -37,18 +37,19 @@ class ThrustMonitor:
         self.force_threshold = self.FORCE_FRACTION * hover
         self.torque_threshold = self.FORCE_FRACTION * hover * min(af.arm_x_m, af.arm_y_m)
         self.arms = (af.arm_x_m, af.arm_y_m)
-        self.stand_density = vehicle.thrust_curve.stand_air_density_kg_m3
         self.residual = [0.0, 0.0, 0.0]
         self.prev_gyro = None
         self.exceed_s = 0.0
         self.flagged = False
 
-    def step(self, altitude_m: float, servo_pos_us, accel_z: float, gyro, drag_z_n: float) -> int | None:
-        """Feed one controller tick; returns the rotor (1-4) once when a thrust fault is flagged."""
+    def step(self, density_ratio: float, servo_pos_us, accel_z: float, gyro, drag_z_n: float) -> int | None:
+        """Feed one controller tick; returns the rotor (1-4) once when a thrust fault is flagged.
+        ``density_ratio``: air density at the vehicle's altitude over the stand's (the flight
+        computer's, zgtool.atmosphere.density_ratio)."""
         if self.prev_gyro is None:
             self.prev_gyro = tuple(gyro)
             return None
-        ratio = air_density(altitude_m) / self.stand_density
+        ratio = density_ratio
         thrusts = [curve_lookup(self.plant, s)[0] * ratio for s in servo_pos_us]
         total = sum(thrusts)
         fz_pred = drag_z_n - total

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from zgtool.control import mixer
 from zgtool.control import pid
@@ -19,20 +18,21 @@ from zgtool.flight import controller
 from zgtool.flight.controller import ALT_KD_PER_S, ALT_KI_PER_S3, ALT_KP_PER_S2, MAX_CLIMB_ACC_MPS2, SpecificForceLoop
 from zgtool.flight import inversion
 from zgtool.flight.inversion import ServoCompensator
+from zgtool.jit import step_kernel
 from zgtool.sim.kernel.layout import FP, FS, PID_PARAMS, PID_STATE
 
 _ENGAGE_MPS2 = SpecificForceLoop.ENGAGE_MPS2
 _REVERSAL_US_PER_S = ServoCompensator.REVERSAL_US_PER_S
 _MAX_LEAD_US = ServoCompensator.MAX_LEAD_US
 #: Outer-loop laws and the yaw wrap, compiled from their Python source (one source for both engines).
-wrap_pi = njit(cache=True, error_model="numpy")(pid.wrap_pi)
-tilt_for_acceleration = njit(cache=True, error_model="numpy")(controller.tilt_for_acceleration)
-lateral_acceleration = njit(cache=True, error_model="numpy")(controller.lateral_acceleration)
-drift_acceleration = njit(cache=True, error_model="numpy")(controller.drift_acceleration)
-coast_tilt = njit(cache=True, error_model="numpy")(controller.coast_tilt)
+wrap_pi = step_kernel(pid.wrap_pi)
+tilt_for_acceleration = step_kernel(controller.tilt_for_acceleration)
+lateral_acceleration = step_kernel(controller.lateral_acceleration)
+drift_acceleration = step_kernel(controller.drift_acceleration)
+coast_tilt = step_kernel(controller.coast_tilt)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def pid_step(fp, fs, j, setpoint, measurement, dt, measurement_rate, has_rate):
     """zgtool.control.pid.Pid.step (derivative on measurement, back-calculation) for PID block j."""
     p, s = FP.PID + PID_PARAMS * j, FS.PID + PID_STATE * j
@@ -57,7 +57,7 @@ def pid_step(fp, fs, j, setpoint, measurement, dt, measurement_rate, has_rate):
     return u
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def attitude_step(fp, fs, sp_roll, sp_pitch, sp_yaw, rpy, gyro, out):
     """AttitudeController.step: out = (roll, pitch, yaw) torques (N m)."""
     dt = fp[FP.DT]
@@ -71,7 +71,7 @@ def attitude_step(fp, fs, sp_roll, sp_pitch, sp_yaw, rpy, gyro, out):
         out[axis] = pid_step(fp, fs, 2 * axis + 1, rate_sp, gyro[axis], dt, 0.0, False)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def altitude_hold(fp, fs, alt_sp, alt, climb):
     """zgtool.flight.controller.AltitudeHold.step (climb-rate limit 4 m/s)."""
     max_speed = 4.0
@@ -82,7 +82,7 @@ def altitude_hold(fp, fs, alt_sp, alt, climb):
     return max(-MAX_CLIMB_ACC_MPS2, min(MAX_CLIMB_ACC_MPS2, acc))
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def zero_g_reset(fs, accel_z):
     fs[FS.ZG_FILT] = accel_z
     fs[FS.ZG_PREV] = accel_z
@@ -92,7 +92,7 @@ def zero_g_reset(fs, accel_z):
     fs[FS.ZG_TICKS] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def zero_g_step(fp, fs, accel_z, drag_feedforward_n, thrust_now_n, has_thrust):
     """zgtool.flight.controller.SpecificForceLoop.step: collective thrust (N); ``thrust_now_n``
     the onboard servo model's thrust, read when ``has_thrust`` (the reference's not None)."""
@@ -114,10 +114,10 @@ def zero_g_step(fp, fs, accel_z, drag_feedforward_n, thrust_now_n, has_thrust):
     return drag_feedforward_n + fs[FS.ZG_DIST] + mass * (fp[FP.ZG_KP] * e + fs[FS.ZG_INT] + fp[FP.ZG_KD] * de)
 
 
-_mix_unchecked = njit(cache=True, error_model="numpy")(mixer.mix_unchecked)
+_mix_unchecked = step_kernel(mixer.mix_unchecked)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def mix(roll, pitch, yaw, thrust, u_min, u_max, out):
     """zgtool.control.mixer.mix (its closed form compiled from the Python source) into out[0:4];
     returns the MixLevel, or -1 for a non-finite command (the Python reference raises; the loop
@@ -129,10 +129,10 @@ def mix(roll, pitch, yaw, thrust, u_min, u_max, out):
     return level.value
 
 
-_grid_index = njit(cache=True, error_model="numpy")(inversion.grid_index)
+_grid_index = step_kernel(inversion.grid_index)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def inverse_position(fp, cmd_table, thrust_n):
     """ThrustInverter.position: servo us (variable pitch) or rotor speed rad/s (fixed)."""
     if fp[FP.FIXED] != 0.0:
@@ -141,7 +141,7 @@ def inverse_position(fp, cmd_table, thrust_n):
     return cmd_table[i] + f * (cmd_table[i + 1] - cmd_table[i])
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def yaw_effectiveness(fp, dq_table, thrust_n):
     """ThrustInverter.yaw_effectiveness: dQ/dT (m) at a per-rotor thrust."""
     if fp[FP.FIXED] != 0.0:
@@ -150,7 +150,7 @@ def yaw_effectiveness(fp, dq_table, thrust_n):
     return dq_table[i] + f * (dq_table[i + 1] - dq_table[i])
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def quantize(fp, command, rotor):
     """ThrustInverter.quantize: whole microseconds after the rotor's stagger, inside the limits."""
     if fp[FP.FIXED] != 0.0:
@@ -158,7 +158,7 @@ def quantize(fp, command, rotor):
     return float(min(fp[FP.CMD_HI], max(fp[FP.CMD_LO], round(command + fp[FP.STAGGER + rotor]))))
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def compensate(fp, fs, desired, out):
     """ServoCompensator.step: lead tau * d/dt plus half the deadband in the direction of motion."""
     tau, half, dt = fp[FP.CMP_TAU], fp[FP.CMP_HALF], fp[FP.DT]

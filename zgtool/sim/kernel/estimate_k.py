@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from zgtool.constants import G0
+from zgtool.jit import step_kernel
 from zgtool.sim.kernel.layout import FP, FS
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def bias_observe(fs, n_slot, sum_slot, accel, q):
     """GroundBiasEstimator.observe: at rest the reading less R(q)^T [0, 0, -g0] is the bias."""
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
@@ -25,7 +25,7 @@ def bias_observe(fs, n_slot, sum_slot, accel, q):
     fs[sum_slot + 2] += accel[2] - e2
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def wind_update(fp, fs, accel_x, accel_y, r, vel, density, average):
     """WindEstimator.update: lateral drag -> air-relative velocity -> wind (N, E), low-passed;
     the readings summed where ``average`` (the hover's mean wind)."""
@@ -53,7 +53,7 @@ def wind_update(fp, fs, accel_x, accel_y, r, vel, density, average):
         fs[FS.W_AVERAGED] += 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def model_update(fp, fs, accel_z, drag_n, thrust_n):
     """ZeroGModelEstimator.update: one Kalman predict and Joseph-form update, scalar loops in
     the order zgtool.flight.estimator.kalman_update writes them."""
@@ -84,7 +84,7 @@ def model_update(fp, fs, accel_z, drag_n, thrust_n):
             fs[p + 3 * i + j] = b[i][0] * a[j][0] + b[i][1] * a[j][1] + b[i][2] * a[j][2] + r * k[i] * k[j]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _row_times(ai, fs, p):
     """Row i of A P for the flat 3x3 P at fs[p:p+9]."""
     return (ai[0] * fs[p] + ai[1] * fs[p + 3] + ai[2] * fs[p + 6],
@@ -92,7 +92,7 @@ def _row_times(ai, fs, p):
             ai[0] * fs[p + 2] + ai[1] * fs[p + 5] + ai[2] * fs[p + 8])
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def feedforward_n(fs, drag_n):
     """ZeroGModelEstimator.feedforward_n: the thrust that cancels the drag as the filter sees it."""
     return drag_n * (1.0 + fs[FS.E_X]) / max(1.0 + fs[FS.E_X + 1], 0.5)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from zgtool.constants import G0
 from zgtool.dynamics import quaternion
@@ -18,6 +17,7 @@ from zgtool.flight.drift_plan import BRAKE_RESPONSE_S, HOVER_UPWIND_SHARE
 from zgtool.flight.flight_computer import (ESTIMATOR_CLEAR_M,
                                            GROUND_IDLE_FRACTION, HOVER_ALTITUDE_M, HOVER_WIND_S,
                                            MIN_YAW_EFFECTIVENESS_M, WIND_SETTLE_S)
+from zgtool.jit import step_kernel
 from zgtool.sim.kernel.control_k import (altitude_hold, attitude_step, coast_tilt, compensate, drift_acceleration,
                                          inverse_position, lateral_acceleration, mix, quantize, tilt_for_acceleration, yaw_effectiveness,
                                          zero_g_reset, zero_g_step)
@@ -37,21 +37,21 @@ FC_WORK = M_SIZE + 4 + 9 + 3 + 4 + 4
 _P_LO, _P_STEP, _P_KT = _LAYOUT["table_lo_us"], _LAYOUT["table_step_us"], _LAYOUT["kt_n_per_radps2"]
 COAST_GAIN_POINTS = 24
 #: The drift's time to the window's end, compiled from its Python source (one source for both engines).
-time_to_window_end_s = njit(cache=True, error_model="numpy")(drift_plan.time_to_window_end_s)
-cone_room_at_m = njit(cache=True, error_model="numpy")(drift_plan.cone_room_at_m)
-drift_fraction = njit(cache=True, error_model="numpy")(estimator.drift_fraction)
-brake_ramp = njit(cache=True, error_model="numpy")(mission.brake_ramp)
-mean_wind_sigma = njit(cache=True, error_model="numpy")(estimator.mean_wind_sigma)
-body_z_ned = njit(cache=True, error_model="numpy")(quaternion.body_z_ned)
+time_to_window_end_s = step_kernel(drift_plan.time_to_window_end_s)
+cone_room_at_m = step_kernel(drift_plan.cone_room_at_m)
+drift_fraction = step_kernel(estimator.drift_fraction)
+brake_ramp = step_kernel(mission.brake_ramp)
+mean_wind_sigma = step_kernel(estimator.mean_wind_sigma)
+body_z_ned = step_kernel(quaternion.body_z_ned)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _wind_settled(fp, fs):
     """FlightComputer._wind_settled: has the wind estimate filtered WIND_SETTLE_S?"""
     return fs[FS.W_SAMPLES] * fp[FP.DT] >= WIND_SETTLE_S
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _fence_wind(fp, fs):
     """FlightComputer._fence_wind: the wind estimate once it has filtered WIND_SETTLE_S."""
     if _wind_settled(fp, fs):
@@ -59,34 +59,34 @@ def _fence_wind(fp, fs):
     return 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _air_velocity(fp, fs, m):
     """FlightComputer._air_velocity: measured velocity less the wind estimate (NED)."""
     wn, we = _fence_wind(fp, fs)
     return m[M_VEL] - wn, m[M_VEL + 1] - we, m[M_VEL + 2]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _body_z_speed(fp, fs, m):
     zn, ze, zd = body_z_ned(m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3])
     un, ue, ud = _air_velocity(fp, fs, m)
     return zn * un + ze * ue + zd * ud
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _coast_drag_n(fp, fs, m, density):
     wb = _body_z_speed(fp, fs, m)
     return -0.5 * density * fp[FP.PLANFORM] * fp[FP.CD] * wb * abs(wb)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _static_thrust(fp, fpv, ftt, s):
     if fp[FP.FIXED] != 0.0:
         return fpv[_P_KT] * s * s
     return _lookup_k(ftt, fpv[_P_LO], fpv[_P_STEP], s)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
     """FlightComputer._coast_speed_gain: speed the decaying excess thrust still adds (m/s)."""
     t_coast = feedforward_n(fs, _coast_drag_n(fp, fs, m, density))
@@ -101,7 +101,7 @@ def _coast_speed_gain(fp, fs, fpv, ftt, icmd, m, density, ratio):
     return gain
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _hover_mean_wind(fs):
     """WindEstimator.mean_ne: the hover's mean reading (N, E), the low-passed one without any."""
     n = fs[FS.W_AVERAGED]
@@ -110,7 +110,7 @@ def _hover_mean_wind(fs):
     return fs[FS.W_SUM] / n, fs[FS.W_SUM + 1] / n
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _drift_share(fp, fs):
     """FlightComputer._drift_share: drift fraction, the hover's mean wind (N, E) and its speed."""
     wn, we = _hover_mean_wind(fs)
@@ -120,7 +120,7 @@ def _drift_share(fp, fs):
     return fraction, wn, we, speed
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _hover_base_ne(fp, fs):
     """FlightComputer._hover_base_ne: the hover's hold point (N, E), upwind by HOVER_UPWIND_SHARE of
     the drift's share of the cone's room at the hover altitude (cone_room_m)."""
@@ -131,7 +131,7 @@ def _hover_base_ne(fp, fs):
     return -wn * back, -we * back
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _drift_velocity(fp, fs, m, alt, climb, density):
     """FlightComputer._drift_velocity: the boost's drift target (N, E), m/s."""
     fraction, wn, we, speed = _drift_share(fp, fs)
@@ -144,7 +144,7 @@ def _drift_velocity(fp, fs, m, alt, climb, density):
     return wn * scale, we * scale
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _drift_leaves_cone(fp, m, alt, climb):
     """FlightComputer._drift_leaves_cone: would the drift leave the cone (ahead, or past the window)?"""
     t_r = BRAKE_RESPONSE_S
@@ -158,12 +158,12 @@ def _drift_leaves_cone(fp, m, alt, climb):
     return math.hypot(m[M_POS] + m[M_VEL] * t_s, m[M_POS + 1] + m[M_VEL + 1] * t_s) > fp[FP.PARK_ROOM]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _zero_g_accel_z(fp, m):
     return m[M_PAY + 2] if fp[FP.HAS_PAYLOAD] != 0.0 else m[M_ACC + 2]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _append(fs, counter, rows, a, b):
     """Row (a, b) onto an event array whose fill count is fs[counter] (counted past its end, so
     the loop can stop with an error rather than lose an event)."""
@@ -173,8 +173,8 @@ def _append(fs, counter, rows, a, b):
     fs[counter] = n + 1
 
 
-@njit(cache=True, error_model="numpy")
-def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
+@step_kernel
+def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ratio, ev, fence, faults, flags):
     """FlightComputer._monitor: servo detector, thrust monitor, geofence."""
     if int(fs[FS.MODE]) == TERMINATE:
         return
@@ -189,7 +189,7 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
     mode = int(fs[FS.MODE])
     if fp[FP.M_ON] != 0.0 and fs[FS.N_FAULTS] == 0.0 and (mode == ASCENT or mode == MICROGRAVITY or mode == BRAKING
                                                           or mode == HOLD or mode == ABORT) and alt > ESTIMATOR_CLEAR_M:
-        rotor = thrust_monitor_step(fp, fs, fpv, ftt, alt, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
+        rotor = thrust_monitor_step(fp, fs, fpv, ftt, ratio, m[M_SERVO:M_SERVO + 4], m[M_ACC + 2],
                                     m[M_GYRO:M_GYRO + 3], _coast_drag_n(fp, fs, m, density))
         if rotor != 0:
             _append(fs, FS.N_FAULTS, faults, rotor, t)
@@ -205,11 +205,12 @@ def _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags):
         abort(fs, ev, t, REASON_NOMINAL, -1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _corrected(fp, fs, meas, m):
     """The readings the flight computer uses, into m: the ground-calibrated accelerometer biases
     removed (the payload sensor's on z only, as GroundBiasEstimator and FlightComputer.step do)."""
-    m[:] = meas
+    for i in range(M_SIZE):
+        m[i] = meas[i]
     n = fs[FS.BIAS_N]
     if n != 0.0:
         for i in range(3):
@@ -217,10 +218,9 @@ def _corrected(fp, fs, meas, m):
     n = fs[FS.PBIAS_N]
     if fp[FP.HAS_PAYLOAD] != 0.0 and n != 0.0:
         m[M_PAY + 2] = meas[M_PAY + 2] - fs[FS.PBIAS_SUM + 2] / n
-    return m
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _euler(m):
     qw, qx, qy, qz = m[M_Q], m[M_Q + 1], m[M_Q + 2], m[M_Q + 3]
     roll = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
@@ -230,7 +230,7 @@ def _euler(m):
     return roll, pitch, yaw
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     """FlightComputer.step; returns (mode, cut, air_brake, mixer level); commands into cmd.
     ``work``: FC_WORK floats of scratch."""
@@ -245,7 +245,7 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     alt, climb = -m[M_POS + 2], -m[M_VEL + 2]
     density = air_density_k(alt)
     ratio = density / fp[FP.STAND_RHO]
-    _monitor(fp, fs, fpv, ftt, t, m, alt, density, ev, fence, faults, flags)
+    _monitor(fp, fs, fpv, ftt, t, m, alt, density, ratio, ev, fence, faults, flags)
     mode = int(fs[FS.MODE])
     hovering = mode == ASCENT and fs[FS.BOOSTING] == 0.0 and alt > ESTIMATOR_CLEAR_M
     if (hovering or mode == MICROGRAVITY) and fp[FP.HAS_PAYLOAD] != 0.0:   # the hover and the coast
@@ -281,7 +281,7 @@ def fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults, cmd, work):
     return mode, False, mode == BRAKING, level
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio, t):
     """FlightComputer._collective: total thrust (N, up) and roll, pitch setpoints (rad)."""
     mass = fp[FP.MASS]
@@ -325,7 +325,7 @@ def _collective(fp, fs, fpv, ftt, mode, m, rpy, alt, climb, density, ratio, t):
     return mass * (G0 + acc_up) / max(tilt, 0.7), roll, pitch
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _allocate(fp, fs, icmd, idq, collective, torque, ratio, mode, cmd, work):
     """FlightComputer._allocate with rotor_positions: mixer, inversion, compensator, rounding."""
     per_rotor_n = collective / 4.0

@@ -16,34 +16,35 @@ import math
 import numpy as np
 from numba import njit
 
-from zgtool.borrowed import borrowed
-from zgtool.dynamics.plant import _LAYOUT, N_STATE, STEP_WORK_ROWS, _forces_k, bs3_steps_into, rk4_steps_into
+from zgtool.dynamics.plant import (_LAYOUT, N_STATE, STEP_WORK_ROWS, _forces_k, air_density_k, bs3_steps_into,
+                                   rk4_steps_into)
 from zgtool.sim.kernel.flight_k import FC_WORK, M_ACC, M_GYRO, M_PAY, M_POS, M_Q, M_SERVO, M_SIZE, M_VEL, fc_step
 from zgtool.sim.kernel.layout import (END_APEX, END_CUT, END_ENDED, END_LAST, FAULT_CODES, FS, SP, SS,
                                       STATUS_ABORTED, STATUS_COMPLETED, STATUS_ERROR, STATUS_TERMINATED)
 from zgtool.sim.kernel.safety_k import MANUAL, TERMINATE
 from zgtool.sim.sensors import ATTITUDE_SIGMA_RAD, POSITION_SIGMA_M, VELOCITY_SIGMA_MPS
 from zgtool.dynamics.model import SERVO_READBACK_SIGMA_US
+from zgtool.jit import step_kernel
 
 _P_MASS = _LAYOUT["mass_kg"]
 _STUCK, _RUNAWAY, _SLOW, _LOSS = (FAULT_CODES[k] for k in ("stuck", "runaway", "slow", "loss"))
 
 
-@njit(cache=True, error_model="numpy")
-def _specific_force(x, u, pv, tt, qt, sf, work):
+@step_kernel
+def _specific_force(x, u, pv, tt, qt, density, sf, work):
     fm = work[6]
-    _forces_k(x, u, pv, tt, qt, work[5], fm, work[7], work[8])
+    _forces_k(x, u, pv, tt, qt, density, work[5], fm, work[7], work[8])
     for i in range(3):
         sf[i] = fm[i] / pv[_P_MASS]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _normalize(qw, qx, qy, qz):
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     return qw / n, qx / n, qy / n, qz / n
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _measure(sp, ss, x, sf, rng, rng_pay, meas, noise):
     """SensorModel.measure and PayloadSensor.read into meas (flight_k's M_* slots)."""
     noisy = sp[SP.NOISY] != 0.0
@@ -81,7 +82,7 @@ def _measure(sp, ss, x, sf, rng, rng_pay, meas, noise):
             meas[M_PAY + i] = ss[SS.PAY_LAST + i]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _ned_velocity(x):
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     r0, r1, r2 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
@@ -91,7 +92,7 @@ def _ned_velocity(x):
     return r0 * u + r1 * v + r2 * w, r3 * u + r4 * v + r5 * w, r6 * u + r7 * v + r8 * w
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _servo_inputs(sp, ss, queue, faults_in, t, cmd, u, c):
     """ServoChain.inputs into u[0:12]: lag targets after the delay and the play, 1/tau, scales
     (``c``: four floats of scratch)."""
@@ -127,7 +128,7 @@ def _servo_inputs(sp, ss, queue, faults_in, t, cmd, u, c):
                 u[8 + i] *= 0.5
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _gust(sp, ss, rng, u):
     """GustModel.step into u[13:16]."""
     if sp[SP.GUST_SIGMA] > 0.0:
@@ -137,14 +138,14 @@ def _gust(sp, ss, rng, u):
         u[13 + i] = sp[SP.WIND_MEAN + i] + ss[SS.GUST + i]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _keep(ends, row, t, x):
     ends[row, 0], ends[row, 1] = 1.0, t
     for j in range(18):
         ends[row, 2 + j] = x[j]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _tick_ending(ends, t, x, cut):
     """simulator._Ending.tick: the last tick, the motor cut, the highest point after it."""
     _keep(ends, END_LAST, t, x)
@@ -154,7 +155,7 @@ def _tick_ending(ends, t, x, cut):
         _keep(ends, END_APEX, t, x)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _finished(fs, x):
     mode = int(fs[FS.MODE])
     if mode == TERMINATE and x[2] >= 0.0:
@@ -169,29 +170,26 @@ def run_steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in,
               ev, fence, faults_out, cols, modes, ends, k_stop):
     """Fly from step ss[STEP] up to k_stop (exclusive) or the end; returns the steps logged.
 
-    The step's scratch is allocated here and lives until ``_steps`` returns, so ``_steps`` may
-    borrow it with its other arguments (zgtool.borrowed: over half of a step was numba's
-    reference counting of the arrays it passes down)."""
-    b = borrowed
-    return _steps(b(fp), b(fs), b(fpv), b(ftt), b(icmd), b(idq), b(sp), b(ss), b(pv), b(tt), b(qt), b(queue),
-                  b(faults_in), rng, rng_pay, b(ev), b(fence), b(faults_out), b(cols), b(modes), b(ends), k_stop,
+    The step's scratch is allocated here, once per block, and lives until ``_steps`` returns:
+    the step kernels below allocate nothing (zgtool.jit)."""
+    return _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rng, rng_pay,
+                  ev, fence, faults_out, cols, modes, ends, k_stop,
                   np.empty(3), np.zeros(M_SIZE), np.empty(19), np.empty(4), np.empty(4), np.empty(FC_WORK),
                   np.empty((STEP_WORK_ROWS, N_STATE)))
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rng, rng_pay,
            ev, fence, faults_out, cols, modes, ends, k_stop, sf, meas, noise, cmd, c, fc_work, step_work):
-    """run_steps' loop, on borrowed arrays."""
-    sf, meas, noise, cmd, c = borrowed(sf), borrowed(meas), borrowed(noise), borrowed(cmd), borrowed(c)
-    fc_work, step_work = borrowed(fc_work), borrowed(step_work)
+    """run_steps' loop."""
     x = ss[SS.X:SS.X + 18]
     u = ss[SS.U:SS.U + 16]
     ctrl_dt, h, substeps = sp[SP.CTRL_DT], sp[SP.H], int(sp[SP.SUBSTEPS])
     k = int(ss[SS.STEP])
     while k < k_stop and ss[SS.DONE] == 0.0:
         t = k * ctrl_dt
-        _specific_force(x, u, pv, tt, qt, sf, step_work)
+        density = air_density_k(-x[2])   # at x until the plant's step below
+        _specific_force(x, u, pv, tt, qt, density, sf, step_work)
         _measure(sp, ss, x, sf, rng, rng_pay, meas, noise)
         mode, cut, air_brake, level = fc_step(fp, fs, fpv, ftt, icmd, idq, t, meas, ev, fence, faults_out, cmd, fc_work)
         if level < 0 or fs[FS.N_EVENTS] > ev.shape[0] or fs[FS.N_FENCE] > fence.shape[0]:
@@ -206,9 +204,9 @@ def _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rn
         u[12] = sp[SP.BRAKE_CD] if air_brake else sp[SP.AIR_CD]
         _log_row(cols, modes, k, meas, cmd, sf, mode, level)
         if sp[SP.INTEGRATOR] == 0.0:
-            rk4_steps_into(x, u, pv, tt, qt, h, substeps, step_work)
+            rk4_steps_into(x, u, pv, tt, qt, h, substeps, step_work, density)
         else:
-            bs3_steps_into(x, u, pv, tt, qt, h, substeps, step_work)
+            bs3_steps_into(x, u, pv, tt, qt, h, substeps, step_work, density)
         x[6], x[7], x[8], x[9] = _normalize(x[6], x[7], x[8], x[9])
         k += 1
         if math.isnan(ss[SS.END_AT]):
@@ -216,7 +214,8 @@ def _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rn
             if status:
                 ss[SS.STATUS] = status
                 ss[SS.END_AT] = t + sp[SP.LINGER]
-                ends[END_ENDED, :] = ends[END_LAST, :]
+                for j in range(ends.shape[1]):
+                    ends[END_ENDED, j] = ends[END_LAST, j]
         elif t >= ss[SS.END_AT]:
             ss[SS.DONE] = 1.0
         if k >= int(sp[SP.N_STEPS]):
@@ -225,7 +224,7 @@ def _steps(fp, fs, fpv, ftt, icmd, idq, sp, ss, pv, tt, qt, queue, faults_in, rn
     return k
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _log_row(cols, modes, k, meas, cmd, sf, mode, level):
     """Sample k of every channel, in simulator._Recorder's column order, then the payload
     accelerometer: ``cols`` is channel-major (one contiguous row per channel), so the log's

@@ -95,9 +95,7 @@ def _safety_params(fp: np.ndarray, fc) -> None:
     if mon is not None:
         fp[[FP.M_ON, FP.M_ALPHA, FP.M_IXX, FP.M_IYY, FP.M_IZZ, FP.M_F_THRESHOLD, FP.M_T_THRESHOLD]] = (
             1.0, mon.alpha, *mon.inertia, mon.force_threshold, mon.torque_threshold)
-        if (mon.dt, mon.mass, mon.arms, mon.stand_density) != (fc.dt, fc.mass, (fc.vehicle.airframe.arm_x_m,
-                                                                              fc.vehicle.airframe.arm_y_m),
-                                                             fc.vehicle.thrust_curve.stand_air_density_kg_m3):
+        if (mon.dt, mon.mass, mon.arms) != (fc.dt, fc.mass, (fc.vehicle.airframe.arm_x_m, fc.vehicle.airframe.arm_y_m)):
             raise ZgtoolError("compiled engine: the thrust monitor's constants differ from the flight computer's")
     g = fc.geofence
     fp[[FP.G_RADIUS, FP.G_CEILING, FP.G_FLOOR, FP.G_MARGIN, FP.G_CONE0, FP.G_SLOPE, FP.G_G]] = (

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from zgtool.constants import G0
-from zgtool.dynamics.plant import ROTOR_SIGNS, _lookup_k, _LAYOUT, air_density_k
+from zgtool.dynamics.plant import ROTOR_SIGNS, _lookup_k, _LAYOUT
 from zgtool.flight import mission
 from zgtool.flight.mission import BRAKE_MARGIN_M, BRAKE_RAMP_S, BRAKE_THRUST_FRACTION, SETTLE_TIME_S
+from zgtool.jit import step_kernel
 from zgtool.models.servo import _lag_step_k, _play_step_k
 from zgtool.modes import MissionMode
 from zgtool.safety.geofence import classify
@@ -29,7 +29,7 @@ _MON_PERSIST_S = ThrustMonitor.PERSISTENCE_S
 
 # --- mission logic (MissionLogic) --------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def enter(fs, ev, t, mode, code, arg):
     """MissionLogic._enter, and the event it appends (code: the mode, or an abort/terminate)."""
     fs[FS.MODE] = mode
@@ -41,7 +41,7 @@ def enter(fs, ev, t, mode, code, arg):
     fs[FS.N_EVENTS] = n + 1
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def abort(fs, ev, t, reason, arg):
     m = int(fs[FS.MODE])
     if m == COUNTDOWN or m == ASCENT or m == MICROGRAVITY or m == BRAKING or m == HOLD:
@@ -49,18 +49,18 @@ def abort(fs, ev, t, reason, arg):
         fs[FS.ABORTED] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def terminate(fs, ev, t, reason):
     if int(fs[FS.MODE]) != TERMINATE:
         enter(fs, ev, t, TERMINATE, EV_TERMINATE + reason, -1.0)
 
 
 #: The mission's closed forms, compiled from their Python source (one source for both engines).
-stopping_distance = njit(cache=True, error_model="numpy")(mission.stopping_distance)
-_apex_prediction = njit(cache=True, error_model="numpy")(mission.apex_prediction)
+stopping_distance = step_kernel(mission.stopping_distance)
+_apex_prediction = step_kernel(mission.apex_prediction)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _must_brake(fp, alt, climb, density):
     ratio = density / fp[FP.STAND_RHO]
     decel = BRAKE_THRUST_FRACTION * fp[FP.MAX_TOTAL_T] * ratio / fp[FP.MASS] - G0
@@ -69,7 +69,7 @@ def _must_brake(fp, alt, climb, density):
     return alt - dist <= fp[FP.PARK]
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def _settle(fp, fs, ev, t, alt, climb):
     near = abs(alt - fp[FP.PARK]) < 0.5 and abs(climb) < 0.3
     if not near:
@@ -82,7 +82,7 @@ def _settle(fp, fs, ev, t, alt, climb):
         enter(fs, ev, t, MANUAL, MANUAL, -1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def mission_step(fp, fs, ev, t, alt, climb, coast_gain, density):
     """MissionLogic.step: the transitions computed from the model; returns the mode."""
     m = int(fs[FS.MODE])
@@ -103,7 +103,7 @@ def mission_step(fp, fs, ev, t, alt, climb, coast_gain, density):
 
 # --- servo fault detector (ServoFaultDetector, sample_delay 0) --------------------------------
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def detector_step(fp, fs, cmd, pos, flags):
     """ServoFaultDetector.step: advance the onboard servo model with the commands that drove the
     servos over the period, compare with the measured positions; flags the latched rotors."""
@@ -141,15 +141,14 @@ def detector_step(fp, fs, cmd, pos, flags):
 
 # --- rotor thrust monitor (ThrustMonitor) -------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
-def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, drag_z_n):
+@step_kernel
+def thrust_monitor_step(fp, fs, fpv, ftt, ratio, servo_pos, accel_z, gyro, drag_z_n):
     """ThrustMonitor.step: the rotor (1-4) once a thrust fault is flagged, else 0."""
     if fs[FS.M_HAS_PREV] == 0.0:
         fs[FS.M_HAS_PREV] = 1.0
         for k in range(3):
             fs[FS.M_PREV_GYRO + k] = gyro[k]
         return 0
-    ratio = air_density_k(altitude_m) / fp[FP.STAND_RHO]
     total = mx_pred = my_pred = 0.0
     ax, ay = fp[FP.ARM_X], fp[FP.ARM_Y]
     for i in range(4):
@@ -188,7 +187,7 @@ def thrust_monitor_step(fp, fs, fpv, ftt, altitude_m, servo_pos, accel_z, gyro, 
 
 # --- layered geofence (Geofence.check) ----------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@step_kernel
 def geofence_check(fp, pos, vel, wind_n, wind_e):
     """Geofence.check in a wind (N, E): (inside the critical volume, inside the nominal volume), by
     the fence's own compiled ``classify``."""
