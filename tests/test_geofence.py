@@ -255,3 +255,32 @@ def test_the_faulted_monte_carlo_cut_in_the_wind_falls_inside_the_fence(referenc
                        [125], True)
     assert row["exit_status"] == "terminated" and row["inside_geofence"], row
     assert row["max_radius_m"] < reference_vehicle.geofence.radius_m
+
+
+def test_the_quick_critical_test_is_classify_and_its_bounds_hold(reference_vehicle):
+    # critical_and_nominal (the compiled loop's test at every step) must give classify's two
+    # booleans on any state: surely_critical may skip the prediction only where its bounds (apex,
+    # time to the ground, radius: module doc) are above the prediction's own values. Drawn over the
+    # mission's envelope and well past it (climbs to 45 m/s, falls to 60 m/s, wind to 8 m/s), with
+    # the margins of a real flight computer (1 m) and of none.
+    from zgtool.safety.geofence import classify, critical_and_nominal, predict_path, surely_critical
+
+    rng = np.random.default_rng(11)
+    decided = 0
+    for margin in (0.0, 1.0):
+        fence = Geofence(reference_vehicle, margin_m=margin)
+        c = fence.constants
+        for _ in range(20000):
+            pn, pe = rng.uniform(-26.0, 26.0, 2) * rng.uniform(0.0, 1.0)
+            pd = -rng.uniform(-1.0, 125.0)
+            vn, ve = rng.normal(0.0, 3.0, 2)
+            vd = rng.uniform(-45.0, 60.0)
+            wn, we = rng.normal(0.0, 2.5, 2) if rng.uniform() < 0.7 else (0.0, 0.0)
+            full = classify(c, pn, pe, pd, vn, ve, vd, wn, we)
+            assert critical_and_nominal(c, pn, pe, pd, vn, ve, vd, wn, we) == (full[1], full[2])
+            if full[0] and surely_critical(c, full[3], full[4], vn, ve, vd, wn, we):
+                decided += 1
+                apex, r_max, _ = predict_path(pn, pe, full[4], vn, ve, -vd, *c[7:10], c[6], wn, we)
+                assert apex <= c[1] - margin and r_max <= c[0] - margin
+    # the bounds decide a good share of these states (the prediction is skipped there)
+    assert decided > 4000

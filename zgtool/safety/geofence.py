@@ -68,6 +68,8 @@ from zgtool.constants import G0
 from zgtool.errors import ZgtoolError
 
 _TINY = 1e-12  # k H or k w^2/g below this: the drag correction is below round-off, use vacuum forms
+_LN2 = math.log(2.0)
+_SLACK = 1.0 + 1e-9  # surely_critical's bounds: above the closed forms' rounding
 
 
 @njit(cache=True, error_model="numpy")
@@ -172,6 +174,49 @@ def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float
     critical = inside and apex <= ceiling - margin and r_max <= radius - margin
     nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
     return inside, critical, nominal, rad, alt, apex, r_max, t_fall
+
+
+@njit(cache=True, error_model="numpy")
+def surely_critical(fence: tuple, radius_m: float, altitude_m: float, vn: float, ve: float, vd: float,
+                    wn: float = 0.0, we: float = 0.0) -> bool:
+    """True if bounds that need no transcendental function show the unpowered path from this
+    state (inside the geofence) within the critical volume's margins; False: undecided, make the
+    prediction. Each bound over-estimates ``predict_path`` (module doc's closed forms):
+
+    * apex: h + w0^2/(2g), since ln(1 + x) <= x (drag only lowers the apex);
+    * time to the ground: w0/g for the climb (atan z <= z), and for a fall of H from rest
+      sqrt(k/g) (H + ln 2/k): the distance fallen is ln(cosh(q t))/k >= (q t - ln 2)/k; a
+      downward start never lands later (the ODEs' solutions stay ordered);
+    * radius: r0 + T max(|W| + |u|, |v|), since the air-relative drift ln(1 + c u0 T)/c <= u0 T
+      and the tangents' meeting point a* <= T/2; L1 norms bound the speeds.
+    A relative 1e-9 (and 1 nm) above each covers the closed forms' rounding."""
+    radius, ceiling, _, margin, _, _, g, _, k_fall, _ = fence
+    if k_fall <= 0.0:
+        return False
+    h = altitude_m if altitude_m > 0.0 else 0.0
+    w0 = -vd if vd < 0.0 else 0.0
+    apex = h + w0 * w0 / (2.0 * g)
+    time_s = w0 / g + math.sqrt(k_fall / g) * (apex + _LN2 / k_fall)
+    wind = abs(wn) + abs(we)
+    speed = max(wind + abs(vn - wn) + abs(ve - we), abs(vn) + abs(ve))
+    r_max = radius_m + time_s * speed
+    return (apex * _SLACK + 1e-9 <= ceiling - margin) and (r_max * _SLACK + 1e-9 <= radius - margin)
+
+
+@njit(cache=True, error_model="numpy")
+def critical_and_nominal(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float,
+                         wn: float = 0.0, we: float = 0.0) -> tuple[bool, bool]:
+    """``classify``'s (inside_critical, inside_nominal), the path predicted only where
+    ``surely_critical`` cannot decide: the compiled loop's test at every step (tested equal)."""
+    radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
+    alt = -pd
+    rad = math.hypot(pn, pe)
+    inside = _inside(fence, rad, alt)
+    nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
+    if not inside or surely_critical(fence, rad, alt, vn, ve, vd, wn, we):
+        return inside, nominal
+    apex, r_max, _ = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
+    return apex <= ceiling - margin and r_max <= radius - margin, nominal
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,7 @@ from zgtool.flight.mission import BRAKE_MARGIN_M, BRAKE_RAMP_S, BRAKE_THRUST_FRA
 from zgtool.jit import step_kernel
 from zgtool.models.servo import _lag_step_k, _play_step_k
 from zgtool.modes import MissionMode
-from zgtool.safety.geofence import classify
+from zgtool.safety.geofence import critical_and_nominal
 from zgtool.safety.thrust_monitor import ThrustMonitor
 from zgtool.sim.kernel.layout import EV_ABORT, EV_TERMINATE, FP, FS
 
@@ -190,8 +190,7 @@ def thrust_monitor_step(fp, fs, fpv, ftt, ratio, servo_pos, accel_z, gyro, drag_
 @step_kernel
 def geofence_check(fp, pos, vel, wind_n, wind_e):
     """Geofence.check in a wind (N, E): (inside the critical volume, inside the nominal volume), by
-    the fence's own compiled ``classify``."""
+    the fence's own compiled ``critical_and_nominal`` (classify's two booleans)."""
     fence = (fp[FP.G_RADIUS], fp[FP.G_CEILING], fp[FP.G_FLOOR], fp[FP.G_MARGIN], fp[FP.G_CONE0], fp[FP.G_SLOPE],
              fp[FP.G_G], fp[FP.G_K_CLIMB], fp[FP.G_K_FALL], fp[FP.G_C_HORIZONTAL])
-    out = classify(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], wind_n, wind_e)
-    return out[1], out[2]
+    return critical_and_nominal(fence, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], wind_n, wind_e)
