@@ -319,7 +319,7 @@ def model_output(data: ReplayData, plant: PlantParams, positions: np.ndarray | N
     return ModelOutput(data.lowpass_decimate_model(sf), alpha_dec, thrust[dec], energy[dec])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _replay_loads_k(x, t, cd, pv, tt, qt, mom, wind):
     """The plant's own force kernel (zgtool.dynamics.plant._forces_k) along the logged states:
     specific force, angular acceleration (Euler's rigid-body equations, as the plant writes them,
@@ -338,7 +338,8 @@ def _replay_loads_k(x, t, cd, pv, tt, qt, mom, wind):
     m, ixx, iyy, izz = pv[_P_MASS], pv[_P_IXX], pv[_P_IYY], pv[_P_IZZ]
     e = 0.0
     for k in range(n):
-        row[:] = x[k]
+        for j in range(x.shape[1]):
+            row[j] = x[k, j]
         row[17] = e
         u[12] = cd[k]
         density = air_density_k(-row[2])
