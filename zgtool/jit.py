@@ -17,7 +17,7 @@ than before, since no function is optimised on its own). Measured on the referen
 -> 1.02 us per step; the results are bit for bit the same (tests/test_compiled_loop.py).
 
 Rules for a step kernel (numba enforces the first at compile time; tests/test_compiled_loop.py
-checks the second over a whole mission):
+checks the second on every step kernel's source and on the types of those a mission compiled):
 
 * it allocates nothing: its callers pass every array it writes;
 * it returns no array. Without the runtime a returned array carries no reference of its own,

@@ -160,19 +160,31 @@ def _inside(fence: tuple, radius_m: float, altitude_m: float) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
+def _within_nominal(fence: tuple, radius_m: float, altitude_m: float) -> bool:
+    """Within the nominal cone (the geofence itself tested apart)."""
+    return radius_m <= fence[4] + (altitude_m if altitude_m > 0.0 else 0.0) * fence[5]
+
+
+@njit(cache=True, error_model="numpy")
+def _within_critical(fence: tuple, apex_m: float, max_radius_m: float) -> bool:
+    """An unpowered path of this apex and largest radius stays inside the fence less its margin."""
+    return apex_m <= fence[1] - fence[3] and max_radius_m <= fence[0] - fence[3]
+
+
+@njit(cache=True, error_model="numpy")
 def classify(fence: tuple, pn: float, pe: float, pd: float, vn: float, ve: float, vd: float,
              wn: float = 0.0, we: float = 0.0):
     """(inside, inside_critical, inside_nominal, radius, altitude, apex, max radius, fall time) of
     one NED state in a horizontal wind (wn, we) m/s; ``fence`` is ``Geofence.constants``. Plain
     floats in and out, compiled (as are the path functions above), so one source serves ``check``,
     the track check and the compiled closed loop (zgtool.sim.kernel)."""
-    radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
+    g, k_climb, k_fall, c_h = fence[6:10]
     alt = -pd
     rad = math.hypot(pn, pe)
     inside = _inside(fence, rad, alt)
     apex, r_max, t_fall = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
-    critical = inside and apex <= ceiling - margin and r_max <= radius - margin
-    nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
+    critical = inside and _within_critical(fence, apex, r_max)
+    nominal = inside and _within_nominal(fence, rad, alt)
     return inside, critical, nominal, rad, alt, apex, r_max, t_fall
 
 
@@ -190,7 +202,7 @@ def surely_critical(fence: tuple, radius_m: float, altitude_m: float, vn: float,
     * radius: r0 + T max(|W| + |u|, |v|), since the air-relative drift ln(1 + c u0 T)/c <= u0 T
       and the tangents' meeting point a* <= T/2; L1 norms bound the speeds.
     A relative 1e-9 (and 1 nm) above each covers the closed forms' rounding."""
-    radius, ceiling, _, margin, _, _, g, _, k_fall, _ = fence
+    g, k_fall = fence[6], fence[8]
     if k_fall <= 0.0:
         return False
     h = altitude_m if altitude_m > 0.0 else 0.0
@@ -200,7 +212,7 @@ def surely_critical(fence: tuple, radius_m: float, altitude_m: float, vn: float,
     wind = abs(wn) + abs(we)
     speed = max(wind + abs(vn - wn) + abs(ve - we), abs(vn) + abs(ve))
     r_max = radius_m + time_s * speed
-    return (apex * _SLACK + 1e-9 <= ceiling - margin) and (r_max * _SLACK + 1e-9 <= radius - margin)
+    return _within_critical(fence, apex * _SLACK + 1e-9, r_max * _SLACK + 1e-9)
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,15 +220,15 @@ def critical_and_nominal(fence: tuple, pn: float, pe: float, pd: float, vn: floa
                          wn: float = 0.0, we: float = 0.0) -> tuple[bool, bool]:
     """``classify``'s (inside_critical, inside_nominal), the path predicted only where
     ``surely_critical`` cannot decide: the compiled loop's test at every step (tested equal)."""
-    radius, ceiling, floor, margin, cone0, slope, g, k_climb, k_fall, c_h = fence
+    g, k_climb, k_fall, c_h = fence[6:10]
     alt = -pd
     rad = math.hypot(pn, pe)
     inside = _inside(fence, rad, alt)
-    nominal = inside and rad <= cone0 + (alt if alt > 0.0 else 0.0) * slope
+    nominal = inside and _within_nominal(fence, rad, alt)
     if not inside or surely_critical(fence, rad, alt, vn, ve, vd, wn, we):
         return inside, nominal
     apex, r_max, _ = predict_path(pn, pe, alt, vn, ve, -vd, k_climb, k_fall, c_h, g, wn, we)
-    return apex <= ceiling - margin and r_max <= radius - margin, nominal
+    return _within_critical(fence, apex, r_max), nominal
 
 
 @dataclass(frozen=True, slots=True)

@@ -49,8 +49,7 @@ class ThrustMonitor:
         if self.prev_gyro is None:
             self.prev_gyro = tuple(gyro)
             return None
-        ratio = density_ratio
-        thrusts = [curve_lookup(self.plant, s)[0] * ratio for s in servo_pos_us]
+        thrusts = [curve_lookup(self.plant, s)[0] * density_ratio for s in servo_pos_us]
         total = sum(thrusts)
         fz_pred = drag_z_n - total
         mx_pred = sum(-ROTOR_SIGNS[i][1] * self.arms[1] * thrusts[i] for i in range(4))
